@@ -42,6 +42,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         ("freeze", "SIGSTOP the agent: a silent peer"),
         ("thaw", "SIGCONT a frozen agent"),
         ("join", "a new UAV (new id) with vehicle and agent appears in the start area"),
+        ("link-down", "the vehicle's MAVLink link goes silent (both ways) until --link-up"),
+        ("link-up", "the vehicle's link comes back"),
+        ("reject-upload", "the vehicle refuses its next mission upload (MISSION_ACK ERROR)"),
+        ("timeout-upload", "the vehicle leaves its next mission upload unanswered"),
+        ("hostile", "a rogue Zenoh session publishes stale, forged and malformed messages "
+                    "on that UAV's keys"),
     ):
         parser.add_argument(
             f"--{kind}",

@@ -119,6 +119,10 @@ _LEAD_S = 1.5
 _REPLAN_AHEAD_S = 0.3
 """A replan in flight starts where the vehicle will be this long from now [s, wall]."""
 _ARRIVED_M = 5.0
+_SILENT_LEASES = 3.0
+"""A peer whose States stopped for this many leases counts as lost even while its token stays:
+after a partition the cut-off side's Zenoh can keep its peers' tokens until the link returns
+(closing a transport stalled on a dead link waits for it), so the token alone is not enough."""
 
 
 @dataclass(frozen=True)
@@ -180,6 +184,8 @@ class Agent:
         self._vehicle: Vehicle | None = None
         self._membership: Membership | None = None
         self._plan_task: asyncio.Task[None] | None = None
+        self._silent: set[str] = set()
+        """Peers with a live token but no State for ``_SILENT_LEASES`` leases."""
 
     # ------------------------------------------------------------------ clocks
 
@@ -299,7 +305,7 @@ class Agent:
         dup = self._membership.duplicates if self._membership is not None else frozenset()
         return {
             u for u in live
-            if u != self.me and u not in dup and u in self.peers
+            if u != self.me and u not in dup and u not in self._silent and u in self.peers
             and self.peers[u].state.status in _READY
         }
 
@@ -313,7 +319,9 @@ class Agent:
         async for key, payload in sub:
             msg = self.decoder.decode(key, payload)
             if msg is None:
-                self.events.emit("dropped", reason="invalid")
+                rejected = self.decoder.last_rejection
+                self.events.emit("dropped", reason=str(rejected.reason) if rejected else "invalid",
+                                 key=key[-64:])
                 continue
             self._on_message(msg)
 
@@ -329,7 +337,14 @@ class Agent:
                 if msg.instance != self.instance:
                     self.events.emit("duplicate_id", uav=msg.uav)
                 return
+            if msg.uav in self._silent:  # heard again: back as a member, no longer a ghost
+                self._silent.discard(msg.uav)
+                self.ghosts.pop(msg.uav, None)
+                self.events.emit("member_heard", uav=msg.uav)
             was_ready = msg.uav in self._participants()
+            before = self.peers.get(msg.uav)
+            if before is not None and before.state.vehicle_link_up != msg.vehicle_link_up:
+                self.events.emit("peer_vehicle_link", uav=msg.uav, up=msg.vehicle_link_up)
             self.peers[msg.uav] = _Peer(msg, now)
             if self.status in _READY:
                 self._act(self.machine.notify_state(msg, now))
@@ -339,9 +354,14 @@ class Agent:
         if isinstance(msg, PlanCommit):
             if msg.uav == self.me:
                 return
-            self.last_commit[msg.uav] = msg
+            actions = self.machine.notify_commit(msg, now) if self.status in _READY else []
+            known = self.last_commit.get(msg.uav)
+            stale = any(isinstance(a, Drop) for a in actions) or (
+                known is not None and (msg.epoch, msg.revision) <= (known.epoch, known.revision))
+            if not stale:  # a late or replayed commit must not become the peer's ghost
+                self.last_commit[msg.uav] = msg
             if self.status in _READY:
-                self._act(self.machine.notify_commit(msg, now))
+                self._act(actions)
                 self._round_changed.set()
             return
         if self.status not in _READY:
@@ -463,6 +483,10 @@ class Agent:
         uploaded_rev: int | None = None
         try:
             while True:
+                if await self._link_back():
+                    # What was planned before the loss is not what the vehicle flew meanwhile
+                    # (its last mission): plan afresh from where it really is now.
+                    self._force_replan = True
                 if rnd.needs_plan or self._force_replan or rnd.own is None:
                     before = rnd.own.revision if rnd.own is not None else None
                     await self._plan_once(rnd, decision)
@@ -489,6 +513,21 @@ class Agent:
         except Exception:
             log.exception("%s: planning round %d failed", self.me, rnd.epoch)
             self.events.emit("plan_failed", epoch=rnd.epoch)
+
+    async def _link_back(self) -> bool:
+        """Wait while the vehicle link is down; True when it was down.
+
+        Meanwhile the position is stale and an upload cannot land, so the agent neither plans
+        nor uploads: its vehicle flies its last mission, which the peers keep as this UAV's
+        commit (its State says ``vehicle_link_up`` false).
+        """
+        vehicle = self._vehicle
+        if vehicle is None or vehicle.state.link_ok:
+            return False
+        log.warning("%s: vehicle link down: no planning until it is back", self.me)
+        while not vehicle.state.link_ok:
+            await asyncio.sleep(_POLL_S)
+        return True
 
     def _departure(self, decision: RoundDecision) -> tuple[tuple[float, float], float]:
         """Where the next plan starts and when, on the current epoch's plan clock.
@@ -730,8 +769,8 @@ class Agent:
                 self.arrived = True
                 self._set_status(Status.ARRIVED)
                 self.events.emit("target_reached", uav=self.me, epoch=self.decision.epoch)
-            if airborne and vs.relative_altitude_m >= cruise_m:
-                self._check_deviation(pos)
+            if airborne and link_up and vs.relative_altitude_m >= cruise_m:
+                self._check_deviation(pos)  # not on a stale position while the link is down
 
     def _check_deviation(self, pos: tuple[float, float, float]) -> None:
         if self.arrived or self.own is None:
@@ -778,8 +817,24 @@ class Agent:
     async def _tick(self) -> None:
         while True:
             await asyncio.sleep(_POLL_S)
+            self._check_silent()
             if self.status in _READY:
                 self._act(self.machine.poll(self._proto_now()))
+
+    def _check_silent(self) -> None:
+        """Peers silent for ``_SILENT_LEASES`` leases leave the epochs; their plans stay ghosts."""
+        limit_s = _SILENT_LEASES * self.mission.agent.lease_s
+        now = self._proto_now()
+        silent = {u for u, p in self.peers.items()
+                  if u not in self._silent and now - p.received_s > limit_s}
+        for uav in sorted(silent):
+            self._silent.add(uav)
+            if uav in self.last_commit:
+                self.ghosts[uav] = self.last_commit[uav]
+            log.warning("%s: no State from %s for %.1f s: treated as lost", self.me, uav, limit_s)
+            self.events.emit("member_silent", uav=uav)
+        if silent:
+            self._feed_live()
 
 
 def _from_just_ahead(traj: Trajectory, lead_s: float) -> Trajectory:

@@ -1,15 +1,18 @@
 """``swarmplan sim``: a whole swarm on one machine, on loopback, with faults on demand.
 
 One vehicle simulator (``python -m sitl.vehicle``) and one agent (``python -m agent run``) per
-UAV of the mission's fleet, each in its own process group with its output in a log file. Every
-agent listens on its own TCP endpoint and connects to every other agent's (a full mesh of explicit
+UAV of the mission's fleet, each in its own process group with its output in a log file. Each
+vehicle takes fault commands on its own UDP control port (``--control-port``). Every agent
+listens on its own TCP endpoint and connects to every other agent's (a full mesh of explicit
 endpoints, no multicast). All share one clock: ``t_s = speedup * (time.time() - clock_epoch)``.
 
 Sequence: launch vehicles, launch agents, wait until every agent has seen every other fleet UAV
 join, give the go (``python -m agent go``, or :mod:`agent.sim_go` where that is not installed;
-repeated while not every agent reports ``go``), run the
-fault schedule (times after the go), redraw the live status, and stop when every live UAV has
-reached its target (its own ``target_reached`` event after its latest plan AND the ground truth
+repeated while not every agent reports ``go``), run the fault schedule (times after the go;
+vehicle faults go to the vehicle's control port, and a ``hostile`` fault runs
+:mod:`agent.sim_hostile` against every live agent), redraw the live status, and stop when every
+live UAV has reached its target (its own ``target_reached`` event after its latest plan AND the
+ground truth
 within :data:`agent.sim_report.TARGET_TOLERANCE_M` of that plan's target; a vehicle whose agent is
 gone or frozen must have arrived by ground truth too, or come to rest for :data:`SETTLED_S`) and
 no fault is pending, or when ``duration_s`` has passed. Then every process is
@@ -39,6 +42,7 @@ import logging
 import math
 import shutil
 import signal
+import socket
 import sys
 import tempfile
 import time
@@ -50,7 +54,8 @@ from typing import Any, Literal, TextIO
 
 import pymap3d
 
-from agent.sim_faults import Fault
+from agent.keys import id_order_key
+from agent.sim_faults import VEHICLE_KINDS, Fault
 from agent.sim_mission import MissionView
 from agent.sim_procs import ManagedProcess, PortPool, Supervisor, tail_text
 from agent.sim_report import (
@@ -84,6 +89,16 @@ POLL_S = 0.1
 GO_ATTEMPTS = 3
 GO_WAIT_S = 5.0
 SETTLED_MOVE_M = 0.5
+CONTROL_TIMEOUT_S = 1.0
+"""Wall-clock limit for a vehicle's answer on its control port [s]."""
+LINK_DOWN_S = 3600.0
+"""``link-down`` silences the vehicle this long; ``link-up`` ends it [s, wall]."""
+_VEHICLE_COMMANDS = {
+    "link-down": f"silence {LINK_DOWN_S:g}",
+    "link-up": "silence 0",
+    "reject-upload": "reject-upload",
+    "timeout-upload": "timeout-upload",
+}
 SETTLED_S = 10.0
 """A vehicle without a running agent that moved less than SETTLED_MOVE_M for this long
 (sim clock) [s] has finished what it will do: the run need not wait for it."""
@@ -137,6 +152,7 @@ class _Uav:
     start: tuple[float, float]
     udp_port: int
     zenoh_port: int
+    control_port: int
     events_path: Path
     track_path: Path
     joined: bool = False
@@ -222,6 +238,7 @@ class _Run:
             start=start,
             udp_port=self.ports.udp(),
             zenoh_port=self.ports.tcp(),
+            control_port=self.ports.udp(),
             events_path=self.work_dir / f"events-{uav}.jsonl",
             track_path=self.work_dir / f"track-{uav}.csv",
             joined=joined,
@@ -243,6 +260,7 @@ class _Run:
             "--clock-epoch", f"{self.clock_epoch:.6f}",
             "--uav", u.uav,
             "--track", str(u.track_path),
+            "--control-port", str(u.control_port),
         ]  # fmt: skip
         u.vehicle = sup.start(f"vehicle {u.uav}", argv, f"vehicle-{u.uav}.log")
 
@@ -417,6 +435,10 @@ class _Run:
             u = self._new_uav(f.uav, f.start, joined=True)
             self._launch_vehicle(sup, u)
             self._launch_agent(sup, u, [p for p in self.uavs.values() if p.agent_live()])
+        elif f.kind in VEHICLE_KINDS:
+            self._control(self.uavs[f.uav], _VEHICLE_COMMANDS[f.kind])
+        elif f.kind == "hostile":
+            self._hostile(sup, f.uav)
         else:
             u = self.uavs[f.uav]
             assert u.agent is not None
@@ -446,6 +468,36 @@ class _Run:
         )
         self.fault_records.append(FaultRecord(f.kind, f.uav, t_s, survivors))
         log.info("fault %s %s at t=%.2f s", f.kind, f.uav, t_s)
+
+    def _control(self, u: _Uav, command: str) -> None:
+        """Send a fault command to ``u``'s vehicle; an unanswered one is a problem of the run."""
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+            sock.settimeout(CONTROL_TIMEOUT_S)
+            try:
+                sock.sendto(command.encode(), ("127.0.0.1", u.control_port))
+                reply = sock.recv(512).decode(errors="replace").strip()
+            except OSError as exc:
+                reply = f"no answer ({exc})"
+        if reply != "ok":
+            msg = f"vehicle {u.uav}: control command {command!r} failed: {reply}"
+            self.unexpected.append(msg)
+            log.warning("%s", msg)
+
+    def _hostile(self, sup: Supervisor, uav: str) -> None:
+        """A rogue session speaking on ``uav``'s keys (:mod:`agent.sim_hostile`)."""
+        live = [u for u in self.uavs.values() if u.agent_live()]
+        epochs = [int(e["epoch"]) for u in live for e in u.events
+                  if e.get("kind") == "epoch" and isinstance(e.get("epoch"), int)]
+        others = sorted((u.uav for u in live if u.uav != uav), key=id_order_key)
+        argv = [
+            self.opts.python, "-m", "agent.sim_hostile", self.mission.name, uav,
+            "--epoch", str(max(epochs, default=1)),
+            "--other", others[0] if others else uav,
+        ]  # fmt: skip
+        for u in live:
+            argv += ["--connect", u.endpoint]
+        proc = sup.start(f"hostile {uav}", argv, f"hostile-{uav}-{len(self.fault_records)}.log")
+        proc.expected_exit = True
 
     # ------------------------------------------------------------------ the end
 

@@ -1,8 +1,11 @@
 """Fault schedule of ``swarmplan sim``: parse ``ID@T`` specs and check them against the fleet.
 
-A fault is one of ``kill-agent``, ``kill-uav``, ``freeze``, ``thaw`` or ``join``, aimed at a UAV id
-at ``T`` wall-clock seconds after the swarm's go. The whole schedule is checked before anything
-is launched, so that a typo costs nothing: every error names the option, the spec and the fix.
+A fault is one of ``kill-agent``, ``kill-uav``, ``freeze``, ``thaw`` or ``join`` (the agent
+processes), ``link-down``, ``link-up``, ``reject-upload`` or ``timeout-upload`` (the vehicle,
+through its control port) or ``hostile`` (a rogue Zenoh session speaking under the UAV's keys),
+aimed at a UAV id at ``T`` wall-clock seconds after the swarm's go. The whole schedule is
+checked before anything is launched, so that a typo costs nothing: every error names the
+option, the spec and the fix.
 Joining UAVs get their start spot here too (deterministic: the first free spot of the start area
 at least ``safe_distance_m`` from every fleet start and every earlier joiner), so that a start area
 too small for the joiners is also bad input, not a mid-flight surprise.
@@ -20,6 +23,8 @@ from planners.scene import Point2
 
 __all__ = [
     "FAULT_KINDS",
+    "MEMBERSHIP_KINDS",
+    "VEHICLE_KINDS",
     "Fault",
     "FaultError",
     "FaultKind",
@@ -28,8 +33,22 @@ __all__ = [
     "parse_fault",
 ]
 
-FaultKind = Literal["kill-agent", "kill-uav", "freeze", "thaw", "join"]
-FAULT_KINDS: tuple[FaultKind, ...] = ("kill-agent", "kill-uav", "freeze", "thaw", "join")
+FaultKind = Literal[
+    "kill-agent", "kill-uav", "freeze", "thaw", "join",
+    "link-down", "link-up", "reject-upload", "timeout-upload", "hostile",
+]  # fmt: skip
+FAULT_KINDS: tuple[FaultKind, ...] = (
+    "kill-agent", "kill-uav", "freeze", "thaw", "join",
+    "link-down", "link-up", "reject-upload", "timeout-upload", "hostile",
+)  # fmt: skip
+MEMBERSHIP_KINDS: frozenset[FaultKind] = frozenset(
+    {"kill-agent", "kill-uav", "freeze", "thaw", "join"}
+)
+"""Faults that change the swarm's membership (and so are answered by a replan)."""
+VEHICLE_KINDS: frozenset[FaultKind] = frozenset(
+    {"link-down", "link-up", "reject-upload", "timeout-upload"}
+)
+"""Faults of the vehicle simulator, sent to its control port; its agent keeps running."""
 
 _SPEC = re.compile(r"^(?P<uav>[A-Za-z0-9_-]{1,64})@(?P<t>[0-9]+(?:\.[0-9]*)?|\.[0-9]+)$")
 
@@ -111,9 +130,11 @@ def build_schedule(
 ) -> tuple[Fault, ...]:
     """Order the faults by time and check that each makes sense where it happens.
 
-    Rules: a fault hits a UAV that exists at that time (fleet, or joined earlier) and still has
-    a live agent; ``thaw`` follows a ``freeze`` of the same UAV; ``join`` uses a new id. Faults at
-    the same time keep their command-line order.
+    Rules: a fault hits a UAV that exists at that time (fleet, or joined earlier); an agent
+    fault needs its agent still running, a vehicle fault its vehicle; ``thaw`` follows a
+    ``freeze`` of the same UAV and ``link-up`` a ``link-down``; ``join`` uses a new id; a
+    ``hostile`` session may speak as any UAV that exists. Faults at the same time keep their
+    command-line order.
 
     Returns:
         The faults sorted by time, each ``join`` with its start spot.
@@ -125,6 +146,8 @@ def build_schedule(
     exists: set[str] = set(fleet)
     alive: set[str] = set(fleet)  # agent process running (frozen counts as alive)
     frozen: set[str] = set()
+    flying: set[str] = set(fleet)  # vehicle process running
+    silenced: set[str] = set()
     spots: list[Point2] = list(fleet.values())
     out: list[Fault] = []
     for _, f in ordered:
@@ -136,11 +159,30 @@ def build_schedule(
             spots.append(spot)
             exists.add(f.uav)
             alive.add(f.uav)
+            flying.add(f.uav)
             out.append(Fault(kind="join", uav=f.uav, at_s=f.at_s, start=spot))
             continue
         if f.uav not in exists:
             known = ", ".join(sorted(exists))
             raise FaultError(f"{where}: no UAV {f.uav!r} at that time; known: {known}")
+        if f.kind == "hostile":
+            out.append(f)
+            continue
+        if f.kind in VEHICLE_KINDS:
+            if f.uav not in flying:
+                raise FaultError(f"{where}: the vehicle of {f.uav!r} is already gone then")
+            if f.kind == "link-down":
+                if f.uav in silenced:
+                    raise FaultError(f"{where}: the link of {f.uav!r} is already down")
+                silenced.add(f.uav)
+            elif f.kind == "link-up":
+                if f.uav not in silenced:
+                    raise FaultError(
+                        f"{where}: the link of {f.uav!r} is not down then; --link-down it earlier"
+                    )
+                silenced.discard(f.uav)
+            out.append(f)
+            continue
         if f.uav not in alive:
             raise FaultError(f"{where}: the agent of {f.uav!r} is already gone at that time")
         if f.kind == "freeze":
@@ -154,5 +196,8 @@ def build_schedule(
         else:  # kill-agent, kill-uav
             alive.discard(f.uav)
             frozen.discard(f.uav)
+            if f.kind == "kill-uav":
+                flying.discard(f.uav)
+                silenced.discard(f.uav)
         out.append(f)
     return tuple(out)

@@ -411,8 +411,11 @@ def replan_latencies(fault: FaultRecord, events: Sequence[Event]) -> list[Replan
     """For each survivor of ``fault``: when it saw the change, agreed, planned and uploaded.
 
     The epoch that answers a loss is the survivor's first epoch after the fault without the lost
-    UAV; for a join or a thaw, the first with it. A step that never happened is None.
+    UAV; for a join or a thaw, the first with it. A step that never happened is None. Faults
+    that change no membership (vehicle faults, hostile input) have no rows.
     """
+    if fault.kind not in ("kill-agent", "kill-uav", "freeze", "thaw", "join"):
+        return []  # vehicle faults and hostile input change no membership: nothing to answer
     ordered = sorted(events, key=lambda e: float(e["t_s"]))
     gone = fault.kind in ("kill-agent", "kill-uav", "freeze")
     seen_kind = "member_lost" if gone else "member_joined"
