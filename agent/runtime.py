@@ -119,6 +119,8 @@ _LEAD_S = 1.5
 _REPLAN_AHEAD_S = 0.3
 """A replan in flight starts where the vehicle will be this long from now [s, wall]."""
 _ARRIVED_M = 5.0
+_POSITION_STALE_S = 1.0
+"""A position sample older than this says nothing about deviation [s, wall] (PX4 sends 50 Hz)."""
 _SILENT_LEASES = 3.0
 """A peer whose States stopped for this many leases counts as lost even while its token stays:
 after a partition the cut-off side's Zenoh can keep its peers' tokens until the link returns
@@ -403,7 +405,10 @@ class Agent:
             pos = self._enu(vs) if vs is not None else None
             if vs is None or pos is None:
                 return None
-            vel, age, airborne = self._velocity_enu(vs), 0.0, vs.in_air
+            # a silent link freezes the last sample: dead-reckon over its age as for a peer
+            age = max(0.0, time.monotonic() - vs.position_time_s) if vs.position_time_s > 0 \
+                else 0.0
+            vel, airborne = self._velocity_enu(vs), vs.in_air
         else:
             peer = self.peers.get(uav)
             if peer is None:
@@ -778,7 +783,13 @@ class Agent:
         now = self._proto_now()
         if now - self._last_deviation_s < _DEVIATION_COOLDOWN_S:
             return
-        t = self._plan_now()
+        # Judge the sample against where the plan was when it was taken: a link that went
+        # silent (not yet noticed) freezes the position, which is not a deviation.
+        vs = self._vehicle.state if self._vehicle is not None else None
+        age_s = time.monotonic() - vs.position_time_s if vs is not None else 0.0
+        if age_s > _POSITION_STALE_S:
+            return
+        t = self._plan_now() - max(0.0, age_s) * self.clock.speedup
         if t < self.own.depart_s:
             return
         expected = self.own.position_at(t)

@@ -119,7 +119,8 @@ def test_upload_timeout_vehicle_link_loss_and_hostile_messages(tmp_path: Path) -
             if e["uav"] == "uav3"]
     assert peer == [False, True], peer
     assert not [e for e in of(rep, "uav2", "member_lost") if e["uav"] == "uav3"]
-    assert not [e for e in of(rep, "uav3", "plan", "deviation") if t_lost < e["t_s"] < t_back]
+    # (from the fault on: a frozen position is no deviation even before the link counts as lost)
+    assert not [e for e in of(rep, "uav3", "plan", "deviation") if t_down < e["t_s"] < t_back]
     assert rep["uavs"]["uav3"]["reached_target"]
 
     # The hostile burst: every kind dropped and counted by both live agents; it started no

@@ -163,6 +163,22 @@ def _epochs(events: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     return [e for e in events if e.get("kind") == "epoch"]
 
 
+def _digests_by_round(
+    by: dict[str, list[dict[str, Any]]],
+) -> dict[tuple[int, str], dict[str, str]]:
+    """(epoch, announcer) -> observer -> digest; an agent logs each allocation right after
+    the epoch it adopted."""
+    out: dict[tuple[int, str], dict[str, str]] = {}
+    for observer, evs in by.items():
+        current: tuple[int, str] | None = None
+        for e in evs:
+            if e["kind"] == "epoch":
+                current = (e["epoch"], e["announcer"])
+            elif e["kind"] == "allocation" and current is not None and current[0] == e["epoch"]:
+                out.setdefault(current, {})[observer] = e["digest"]
+    return out
+
+
 def test_partition_each_side_flies_safely_and_the_swarm_merges_again(
     net: Net, tmp_path: Path
 ) -> None:
@@ -213,31 +229,35 @@ def test_partition_each_side_flies_safely_and_the_swarm_merges_again(
     assert s["threat_samples"] == 0, (s["problems"], logs)
     assert all(report["uavs"][u]["reached_target"] for u in uavs), (report["uavs"], logs)
 
-    # The partition happened: each side lost the other, and planned alone meanwhile.
+    # The partition happened: each side lost the other and flew on in a round of its own.
+    # (The cut-off side's Zenoh keeps the others' tokens until the link is back, so its agent
+    # notices them silent instead. On the healthy side, Zenoh stalls all forwarding for about
+    # 10 s when it closes the dead link at lease expiry, eclipse-zenoh/zenoh#2718: uav1 and
+    # uav2 may then fall silent to each other too, and each flies alone around the others'
+    # ghosts. Safety above holds either way.)
     by = {u: [e for e in events if e.get("observer") == u] for u in uavs}
-    for u in rest:
-        assert any(e["kind"] == "member_lost" and e["uav"] == cut_off
-                   and cut_t_s <= e["t_s"] <= heal_t_s for e in by[u]), (u, logs)
-        assert any(e["members"] == rest and cut_t_s <= e["t_s"] for e in _epochs(by[u])), u
-    # (the cut-off side's Zenoh keeps the others' tokens until the link is back: the agent
-    # notices them silent instead)
     gone = ("member_lost", "member_silent")
-    lost_by_cut_off = {e["uav"] for e in by[cut_off]
-                       if e["kind"] in gone and cut_t_s <= e["t_s"] <= heal_t_s}
-    assert lost_by_cut_off == set(rest), logs
-    assert any(e["members"] == [cut_off] for e in _epochs(by[cut_off])), logs
+    for u in uavs:
+        others = {cut_off} if u in rest else set(rest)
+        lost = {e["uav"] for e in by[u] if e["kind"] in gone and cut_t_s <= e["t_s"] <= heal_t_s}
+        assert others <= lost, (u, lost, logs)
+        alone = [e for e in _epochs(by[u]) if cut_t_s <= e["t_s"] <= heal_t_s]
+        assert alone and all(not others & set(e["members"]) for e in alone), (u, alone, logs)
 
-    # ... and merged again: every agent's last epoch is one and the same, with all members.
+    # ... and merged again: every agent's last round is one and the same, with all members,
+    # and every round's digests agree (a round is (epoch, announcer): both sides of a
+    # partition may number theirs alike).
     finals = {u: _epochs(by[u])[-1] for u in uavs}
-    assert {(f["epoch"], f["announcer"]) for f in finals.values()} == {
-        (finals[uavs[0]]["epoch"], finals[uavs[0]]["announcer"])}, (finals, logs)
+    assert len({(f["epoch"], f["announcer"]) for f in finals.values()}) == 1, (finals, logs)
     assert all(f["members"] == uavs and f["t_s"] >= heal_t_s for f in finals.values()), finals
-    assert s["digests_agree"], (s["problems"], logs)
-    last = finals[uavs[0]]["epoch"]
-    digests = {e["observer"]: e["digest"] for e in events
-               if e["kind"] == "allocation" and e["epoch"] == last}
-    assert sorted(digests) == sorted(uavs) and len(set(digests.values())) == 1, digests
-    print(f"partition: cut t={cut_t_s:.1f} s, healed t={heal_t_s:.1f} s, merged in epoch "
+    rounds = _digests_by_round(by)
+    split = {r: d for r, d in rounds.items() if len(set(d.values())) > 1}
+    assert not split, (split, logs)
+    last = (finals[uavs[0]]["epoch"], finals[uavs[0]]["announcer"])
+    assert sorted(rounds[last]) == uavs, rounds[last]
+    silent = sorted({(e["observer"], e["uav"]) for e in events if e["kind"] == "member_silent"})
+    print(f"partition: cut t={cut_t_s:.1f} s, healed t={heal_t_s:.1f} s, merged in round "
           f"{last} at t={max(f['t_s'] for f in finals.values()):.1f} s; min separation "
-          f"{s['min_separation_m']:.1f} m ({s['min_separation_uavs']}), {wall_s:.1f} s wall")
+          f"{s['min_separation_m']:.1f} m ({s['min_separation_uavs']}); silent (observer, uav) "
+          f"{silent}; {wall_s:.1f} s wall")
 
