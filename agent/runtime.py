@@ -638,6 +638,12 @@ class Agent:
         cruising = vs.in_air and vs.relative_altitude_m >= (
             self.mission.scene.cruise_altitude_m - _ALT_TOLERANCE_M)
         flown = _from_just_ahead(traj, _LEAD_S) if cruising else traj
+        late_s = self._plan_now() - traj.depart_s
+        if cruising and late_s > _LEAD_S:
+            # Planning (or a failed upload) took longer than the plan's lead: its start is
+            # behind the vehicle now. Fly it from where it is due next, on its own schedule,
+            # instead of turning back to the start (seen on a CPU-starved 2-core run).
+            flown = clip_from(traj, traj.depart_s + late_s + _LEAD_S)
         findings: list[str] = []
         approved = None
         for candidate in (traj, flown) if flown is not traj else (traj,):

@@ -72,6 +72,10 @@ def test_schedule_is_sorted_by_time() -> None:
         ((Fault("join", "uav1", 1.0),), "already exists"),
         ((Fault("kill-agent", "uav5", 1.0), Fault("join", "uav5", 2.0)), "no UAV 'uav5'"),
         ((Fault("freeze", "uav2", 3.0), Fault("thaw", "uav2", 1.0)), "not frozen"),
+        ((Fault("link-up", "uav2", 1.0),), "not down then"),
+        ((Fault("link-down", "uav2", 1.0), Fault("link-down", "uav2", 2.0)), "already down"),
+        ((Fault("kill-uav", "uav3", 1.0), Fault("reject-upload", "uav3", 2.0)), "vehicle"),
+        ((Fault("hostile", "uav9", 1.0),), "no UAV 'uav9'"),
     ],
 )
 def test_impossible_schedules_are_refused(faults: tuple[Fault, ...], needle: str) -> None:
@@ -113,3 +117,15 @@ def test_free_spot_is_free_and_inside(taken: list[tuple[float, float]], spacing:
 def test_a_full_start_area_is_bad_input() -> None:
     with pytest.raises(FaultError, match="no free spot"):
         free_start_spot((0.0, 0.0), 10.0, [(0.0, 0.0)], 20.0)
+
+
+def test_vehicle_faults_and_hostile_input_need_no_live_agent() -> None:
+    """A vehicle outlives its killed agent (its link can still fail); a rogue may speak on any
+    existing UAV's keys, a dead one's included."""
+    got = schedule(
+        Fault("kill-agent", "uav2", 1.0), Fault("link-down", "uav2", 2.0),
+        Fault("link-up", "uav2", 3.0), Fault("timeout-upload", "uav2", 4.0),
+        Fault("kill-uav", "uav3", 1.0), Fault("hostile", "uav3", 5.0),
+    )  # fmt: skip
+    assert [f.kind for f in got] == [
+        "kill-agent", "kill-uav", "link-down", "link-up", "timeout-upload", "hostile"]

@@ -73,7 +73,7 @@ def test_two_lost_at_once_then_the_announcer_mid_round_and_a_refused_upload(
     assert [u for u, e in rep["uavs"].items() if e["agent"] == "running"] == ["uav2"]
     # uav1's and uav4's vehicles flew on (ghosts) and still reached their targets
     assert rep["uavs"]["uav1"]["reached_target"] and rep["uavs"]["uav4"]["reached_target"]
-    t_loss = fault_t(rep, "kill-uav", "uav3")
+    t_loss = fault_t(rep, "kill-agent", "uav4")  # fired first, in the same tick as uav3
     lost = {e["uav"] for e in after(of(rep, "uav2", "member_lost"), t_loss)}
     assert lost == {"uav1", "uav3", "uav4"}, out
     # the swarm converged on one round of the survivor's own, announced after the losses
@@ -94,11 +94,16 @@ def test_upload_timeout_vehicle_link_loss_and_hostile_messages(tmp_path: Path) -
     killed); uav3's vehicle link goes silent for 4 s mid-flight and comes back; meanwhile a
     rogue Zenoh session speaks stale, forged and malformed messages on uav1's keys."""
     code, rep, out = run_sim(
-        tmp_path, "paper-3uav.yaml", 8,
+        tmp_path, "paper-3uav.yaml", 5,
         "--timeout-upload", "uav2@3", "--kill-agent", "uav1@4", "--link-down", "uav3@6",
         "--hostile", "uav1@8", "--link-up", "uav3@10",
     )  # fmt: skip
     assert code == 0, out
+    check_upload_timeout_link_loss_hostile(rep, out)
+
+
+def check_upload_timeout_link_loss_hostile(rep: dict[str, Any], out: str) -> None:
+    """The second flight's checks, on its report."""
     assert_safe_and_arrived(rep, out)
 
     # The timed-out upload: refused for want of an answer, then accepted on a retry.
@@ -118,9 +123,11 @@ def test_upload_timeout_vehicle_link_loss_and_hostile_messages(tmp_path: Path) -
     peer = [e["up"] for e in after(of(rep, "uav2", "peer_vehicle_link"), t_down)
             if e["uav"] == "uav3"]
     assert peer == [False, True], peer
-    assert not [e for e in of(rep, "uav2", "member_lost") if e["uav"] == "uav3"]
+    t_end = min(e["t_s"] for e in of(rep, "uav3", "target_reached"))  # then sim stops all
+    assert not [e for e in of(rep, "uav2", "member_lost", "member_silent")
+                if e["uav"] == "uav3" and e["t_s"] < t_end]
     # (from the fault on: a frozen position is no deviation even before the link counts as lost)
-    assert not [e for e in of(rep, "uav3", "plan", "deviation") if t_down < e["t_s"] < t_back]
+    assert not [e for e in of(rep, "uav3", "plan", "deviation") if t_down < e["t_s"] < t_up]
     assert rep["uavs"]["uav3"]["reached_target"]
 
     # The hostile burst: every kind dropped and counted by both live agents; it started no
