@@ -28,7 +28,17 @@ at the target afterwards: its autopilot may still be flying it), until it comes 
 
 Deviation: off or behind its own plan by more than ``agent.deviation_margin_m``, the agent
 replans from where it will be and commits a new revision; lower-priority members whose plans
-now conflict replan in turn (prioritised planning).
+now conflict replan in turn (prioritised planning). A position sample is judged against where
+the plan was when the sample was taken, so a frozen sample (a silent link) is no deviation.
+
+Vehicle link loss: the vehicle flies on with its last mission; the agent says so in its State
+(``vehicle_link_up`` false), plans and uploads nothing until the link is back (its position is
+stale and no upload could land), and the peers keep its last commit as its trajectory. Once the
+link returns it plans afresh from where the vehicle really is.
+
+Silent peers: a peer whose States stop for ``_SILENT_LEASES`` leases leaves the epochs and its
+last commit becomes a ghost, even while Zenoh still shows its token (the cut-off side of a
+partition keeps its peers' tokens until the link returns); its next State brings it back.
 """
 
 from __future__ import annotations
