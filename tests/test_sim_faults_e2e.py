@@ -22,6 +22,9 @@ import pytest
 from agent.sim_hostile import EXPECTED_DROPS
 from tests.test_sim_e2e import ROOT, assert_safe_and_arrived
 
+DATA = ROOT / "tests" / "data"
+"""faults-3uav.yaml, faults-4uav.yaml: the paper scene at 0.6 scale (half the flight time)."""
+
 pytestmark = [
     pytest.mark.slow,
     # A whole-swarm flight on a shared 2-core machine (see tests/test_sim_e2e.py): one rerun.
@@ -36,7 +39,7 @@ def run_sim(
 ) -> tuple[int, dict[str, Any], str]:
     report = tmp_path / "report.json"
     argv = [
-        sys.executable, "-m", "agent", "sim", str(ROOT / "mission_configs" / mission),
+        sys.executable, "-m", "agent", "sim", str(DATA / mission),
         "--speedup", f"{speedup:g}", "--duration", "90", "--quiet", "--report", str(report),
         "--logs", str(tmp_path / "logs"), *faults,
     ]  # fmt: skip
@@ -64,7 +67,7 @@ def test_two_lost_at_once_then_the_announcer_mid_round_and_a_refused_upload(
     0.2 s later while the round that answers them is being debounced and announced; uav2's
     vehicle refuses its next upload. uav2 flies on alone around two ghosts."""
     code, rep, out = run_sim(
-        tmp_path, "paper-4uav.yaml", 5,
+        tmp_path, "faults-4uav.yaml", 5,
         "--reject-upload", "uav2@3", "--kill-agent", "uav4@4", "--kill-uav", "uav3@4",
         "--kill-agent", "uav1@4.2",
     )  # fmt: skip
@@ -94,7 +97,7 @@ def test_upload_timeout_vehicle_link_loss_and_hostile_messages(tmp_path: Path) -
     killed); uav3's vehicle link goes silent for 4 s mid-flight and comes back; meanwhile a
     rogue Zenoh session speaks stale, forged and malformed messages on uav1's keys."""
     code, rep, out = run_sim(
-        tmp_path, "paper-3uav.yaml", 5,
+        tmp_path, "faults-3uav.yaml", 5,
         "--timeout-upload", "uav2@3", "--kill-agent", "uav1@4", "--link-down", "uav3@6",
         "--hostile", "uav1@8", "--link-up", "uav3@10",
     )  # fmt: skip

@@ -40,7 +40,8 @@ from agent.sim_report import (
 )
 
 ROOT = Path(__file__).resolve().parent.parent
-MISSION = ROOT / "mission_configs" / "paper-3uav.yaml"
+MISSION = ROOT / "tests" / "data" / "faults-3uav.yaml"
+"""The paper's 3-UAV scene at 0.6 scale: half the flight time."""
 SPEEDUP = 5.0
 SUBNET = "10.199.{}.{}"
 ZENOH_PORT = 7447
