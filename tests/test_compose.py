@@ -5,9 +5,7 @@ conventions, with the mission and with the CLI.
 
 from __future__ import annotations
 
-import importlib
 import re
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -134,20 +132,10 @@ def test_ports_ids_and_homes_agree_across_vehicle_agent_and_pod(services: Servic
 
 
 def test_sim_vehicle_command_matches_its_cli(services: Services) -> None:
-    vehicle = importlib.import_module("sitl.vehicle") if _has_module("sitl.vehicle") else None
-    build: Callable[[], Any] | None = getattr(vehicle, "build_parser", None)
-    if build is None:
-        pytest.skip("sitl.vehicle has no build_parser yet: flags checked against CONTRACTS.md")
+    from sitl.cli import build_parser
+
     for sim in _by_uav(services, "sim").values():
-        build().parse_args(sim["command"])  # exits 2 on an unknown flag or a bad value
-
-
-def _has_module(name: str) -> bool:
-    try:
-        importlib.import_module(name)
-    except ImportError:
-        return False
-    return True
+        build_parser().parse_args(sim["command"])  # exits 2 on an unknown flag or a bad value
 
 
 def test_agent_commands_match_the_cli_and_their_mounts(services: Services) -> None:
