@@ -202,6 +202,28 @@ PEER_SCRIPT = textwrap.dedent(
 )
 
 
+async def spawn_ready_peer(script: str, *args: str) -> asyncio.subprocess.Process:
+    """Start ``python -c script args`` in the repository and wait for its ``ready`` line."""
+    proc = await asyncio.create_subprocess_exec(
+        sys.executable,
+        "-c",
+        script,
+        *args,
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        env={**os.environ, "PYTHONPATH": str(REPO)},
+    )
+    try:
+        assert proc.stdout is not None
+        async with asyncio.timeout(15):
+            assert (await proc.stdout.readline()).strip() == b"ready"
+    except BaseException:
+        proc.kill()
+        await proc.wait()
+        raise
+    return proc
+
+
 async def test_frozen_peer_is_lost_after_its_lease_and_rejoins_on_resume() -> None:
     ports = [free_port(), free_port()]
     events: list[MembershipEvent] = []
@@ -209,21 +231,10 @@ async def test_frozen_peer_is_lost_after_its_lease_and_rejoins_on_resume() -> No
         watcher = Membership(bus, MISSION, "uav1", new_instance_id())
         watcher.listen(events.append)
         task = tg.create_task(watcher.run())
-        proc = await asyncio.create_subprocess_exec(
-            sys.executable,
-            "-c",
-            PEER_SCRIPT,
-            endpoint(ports[1]),
-            endpoint(ports[0]),
-            str(LEASE_S),
-            cwd=REPO,
-            stdout=subprocess.PIPE,
-            env={**os.environ, "PYTHONPATH": str(REPO)},
+        proc = await spawn_ready_peer(
+            PEER_SCRIPT, endpoint(ports[1]), endpoint(ports[0]), str(LEASE_S)
         )
         try:
-            assert proc.stdout is not None
-            async with asyncio.timeout(15):
-                assert (await proc.stdout.readline()).strip() == b"ready"
             await watcher.wait_for(lambda live: "uav9" in live, 5)
             proc.send_signal(signal.SIGSTOP)
             await watcher.wait_for(lambda live: "uav9" not in live, 5 + LEASE_S)

@@ -4,10 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import hashlib
-import os
 import signal
-import subprocess
-import sys
 import textwrap
 from collections.abc import Callable, Sequence
 from contextlib import AsyncExitStack
@@ -18,7 +15,7 @@ from agent.coordination import Coordinator, give_go
 from agent.epoch import Adopt, Replan
 from agent.keys import Topic
 from agent.messages import Decoder, EpochAnnounce, PlanCommit, State, Status, encode
-from tests.test_bus import LEASE_S, REPO, config, endpoint, free_port
+from tests.test_bus import LEASE_S, config, endpoint, free_port, spawn_ready_peer
 
 MISSION = "coord-test"
 
@@ -187,21 +184,10 @@ async def test_frozen_lowest_agent_adopts_the_newer_epoch_on_resume_instead_of_f
         for i, c in enumerate(coords):
             c.update_own((10.0 * (i + 1), 0.0, 0.0), (0.0, 0.0, 0.0))
             tasks += [tg.create_task(c.run()), tg.create_task(drive(c))]
-        proc = await asyncio.create_subprocess_exec(
-            sys.executable,
-            "-c",
-            FROZEN_AGENT,
-            endpoint(ports[3]),
-            endpoint(ports[0]),
-            str(LEASE_S),
-            cwd=REPO,
-            stdout=subprocess.PIPE,
-            env={**os.environ, "PYTHONPATH": str(REPO)},
+        proc = await spawn_ready_peer(
+            FROZEN_AGENT, endpoint(ports[3]), endpoint(ports[0]), str(LEASE_S)
         )
         try:
-            assert proc.stdout is not None
-            async with asyncio.timeout(15):
-                assert (await proc.stdout.readline()).strip() == b"ready"
             everyone = ["uav1", "uav2", "uav3"]
             await until(lambda: all(c.machine.current_id is not None for c in coords))
             await until(lambda: agreed(coords, everyone))
