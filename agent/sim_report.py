@@ -45,6 +45,7 @@ __all__ = [
     "last_own_plan",
     "merge_tracks",
     "pair_min_distance",
+    "parse_event",
     "read_events",
     "read_track_rows",
     "replan_latencies",
@@ -189,21 +190,28 @@ def write_track_csv(path: str | Path, rows: Iterable[TrackRow]) -> None:
 
 def read_events(path: str | Path) -> list[dict[str, Any]]:
     """An agent's JSON-lines events; lines that are not JSON objects with a t_s are skipped."""
-    import json
 
     out: list[dict[str, Any]] = []
     p = Path(path)
     if not p.exists():
         return out
     with p.open() as fh:
-        for line in fh:
-            try:
-                ev = json.loads(line)
-            except ValueError:
-                continue
-            if isinstance(ev, dict) and isinstance(ev.get("t_s"), int | float):
-                out.append(ev)
+        out.extend(ev for ev in map(parse_event, fh) if ev is not None)
     return out
+
+
+def parse_event(line: str) -> dict[str, Any] | None:
+    """One event line as a dict, or None when it is not a JSON object with a numeric t_s
+    (a line cut short by a killed agent, say)."""
+    import json
+
+    try:
+        ev = json.loads(line)
+    except ValueError:
+        return None
+    if isinstance(ev, dict) and isinstance(ev.get("t_s"), int | float):
+        return ev
+    return None
 
 
 def tracks_enu(rows: Iterable[TrackRow], origin: tuple[float, float, float]) -> dict[str, UavTrack]:

@@ -8,7 +8,6 @@ written is left for the next poll.
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -17,7 +16,7 @@ from typing import Any, BinaryIO, TextIO
 
 import numpy as np
 
-from agent.sim_report import TrackRow
+from agent.sim_report import TrackRow, parse_event
 
 __all__ = [
     "EventTail",
@@ -67,15 +66,7 @@ class EventTail:
         self._reader.close()
 
     def poll(self) -> list[dict[str, Any]]:
-        out: list[dict[str, Any]] = []
-        for line in self._reader.read_lines():
-            try:
-                ev = json.loads(line)
-            except ValueError:
-                continue
-            if isinstance(ev, dict) and isinstance(ev.get("t_s"), int | float):
-                out.append(ev)
-        return out
+        return [ev for ev in map(parse_event, self._reader.read_lines()) if ev is not None]
 
 
 class TrackTail:
