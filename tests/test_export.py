@@ -59,7 +59,8 @@ def hand_plan(mission: Mission) -> _Plan:
         via = (ax + s * (bx - ax), ay + s * (by - ay))
         z = mission.scene.cruise_altitude_m
         wps = [[*uav.start, z], [*via, z], [*mission.target_slots[k], z]]
-        results[uav.id] = _Result(Trajectory(uav.id, wps, speed_m_s=mission.scene.speed_m_s))
+        traj = Trajectory(uav.id, np.array(wps), speed_m_s=mission.scene.speed_m_s)
+        results[uav.id] = _Result(traj)
     return _Plan(allocation, results, plan_time_s={u: 0.01 for u in allocation})
 
 

@@ -9,8 +9,8 @@ from planners.scene import Channel, Trajectory
 
 
 def test_trajectory_timing_and_hold() -> None:
-    traj = Trajectory("uav1", [[0, 0, 30], [300, 400, 30], [300, 500, 30]], speed_m_s=10.0,
-                      depart_s=5.0)
+    wps = np.array([[0, 0, 30], [300, 400, 30], [300, 500, 30]])
+    traj = Trajectory("uav1", wps, speed_m_s=10.0, depart_s=5.0)
     assert traj.length_m == pytest.approx(600.0)
     assert traj.arrive_s == pytest.approx(65.0)
     np.testing.assert_allclose(traj.position_at(0.0), [0, 0, 30])
@@ -19,13 +19,13 @@ def test_trajectory_timing_and_hold() -> None:
 
 
 def test_trajectory_is_read_only_and_validated() -> None:
-    traj = Trajectory("uav1", [[0, 0, 30], [1, 0, 30]], speed_m_s=1.0)
+    traj = Trajectory("uav1", np.array([[0, 0, 30], [1, 0, 30]]), speed_m_s=1.0)
     with pytest.raises(ValueError):
         traj.waypoints[0, 0] = 5.0
     with pytest.raises(ValueError):
-        Trajectory("uav1", [[0, 0, 30]], speed_m_s=1.0)
+        Trajectory("uav1", np.array([[0, 0, 30]]), speed_m_s=1.0)
     with pytest.raises(ValueError):
-        Trajectory("uav1", [[0, 0, 30], [1, 0, 30]], speed_m_s=0.0)
+        Trajectory("uav1", np.array([[0, 0, 30], [1, 0, 30]]), speed_m_s=0.0)
 
 
 def test_channel_midpoint() -> None:

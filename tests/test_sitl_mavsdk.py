@@ -160,13 +160,13 @@ async def test_mavsdk_takeoff_land_and_refusals(flown: tuple[Vehicle, Link]) -> 
     assert err.value.result in (MissionResult.ERROR, MissionResult.PROTOCOL_ERROR)
     await link.mission.upload_mission(plan([(0.0, 20.0)]))
     await link.mission.clear_mission()
-    assert vehicle.state.plan == ()
+    assert not vehicle.state.plan
     corners = [ORIGIN.to_geodetic(e, n, 0.0) for e, n in [(-50, -50), (50, -50), (50, 50)]]
     fence = Polygon([Point(lat, lon) for lat, lon, _ in corners], FenceType.INCLUSION)
     await link.geofence.upload_geofence(GeofenceData(polygons=[fence], circles=[]))
     assert len(vehicle.mission.stores[1]) == 3  # stored (not enforced)
     await link.geofence.clear_geofence()
-    assert vehicle.mission.stores[1] == ()
+    assert not vehicle.mission.stores[1]
 
     await link.action.set_takeoff_altitude(8.0)
     assert await link.action.get_takeoff_altitude() == pytest.approx(8.0)

@@ -190,7 +190,7 @@ async def test_message_rates_on_the_vehicle_clock() -> None:
     assert span_s > 2.0
 
     def rate(name: str) -> float:
-        return len([m for m in got if m.get_type() == name]) / span_s
+        return float(len([m for m in got if m.get_type() == name]) / span_s)
 
     assert 12.0 <= rate("GLOBAL_POSITION_INT") <= 22.0  # 20 Hz; a late tick under load drops one
     assert 3.5 <= rate("SYS_STATUS") <= 6.5
