@@ -133,6 +133,8 @@ class Subscription(Generic[T]):
         self._bus = bus
         self._queue: asyncio.Queue[object] = asyncio.Queue(maxsize)
         self._zenoh: list[Any] = []
+        self._declare: Callable[[Any], list[Any]] = lambda session: []
+        """Declares this subscription's Zenoh subscribers on a session (again after a reopen)."""
         self._closed = False
 
     def _offer(self, item: object) -> None:
@@ -175,9 +177,10 @@ class Subscription(Generic[T]):
 class Mailbox:
     """Samples buffered in a Zenoh ring channel; ``drain()`` them from the loop."""
 
-    def __init__(self, bus: Bus, subscriber: Any) -> None:
+    def __init__(self, bus: Bus, declare: Callable[[Any], Any]) -> None:
         self._bus = bus
-        self._subscriber = subscriber
+        self._declare = declare
+        self._subscriber = declare(bus._session)
         self._closed = False
 
     def drain(self, limit: int = 10_000) -> list[tuple[str, bytes]]:
@@ -214,6 +217,10 @@ class Token:
         self.key = key
         self._undeclared = False
 
+    def _redeclare(self, session: Any) -> None:
+        if not self._undeclared:
+            self._token = session.liveliness().declare_token(self.key)
+
     def undeclare(self) -> None:
         if not self._undeclared:
             self._undeclared = True
@@ -233,6 +240,8 @@ class Bus:
         self._tokens: list[Token] = []
         self.drops = DropCounter()
         """Items dropped by the bus itself (oversize, queue full)."""
+        self.reopened = 0
+        """How often :meth:`reopen` replaced the session."""
 
     @classmethod
     @asynccontextmanager
@@ -262,6 +271,37 @@ class Bus:
             token.undeclare()
         await asyncio.to_thread(self._session.close)
         log.info("zenoh session closed")
+
+    async def reopen(self) -> None:
+        """Close the Zenoh session and open a new one, declaring every open subscription,
+        mailbox and token again.
+
+        Heals a mesh that Zenoh left half-open: after a peer was frozen for longer than the
+        lease, one side can keep a transport (and the peer's token) that carries nothing, while
+        the other side never sees the peer again (measured here: 1 run in 6 with 4 peers). A new
+        session has a new Zenoh id, so both sides build fresh transports; the peers see this
+        agent's token go and come back, like a restart.
+        """
+        conf = self._config.to_zenoh()
+        await asyncio.to_thread(self._session.close)
+        try:
+            async with asyncio.timeout(self._config.open_timeout_s):
+                session = await asyncio.to_thread(zenoh.open, conf)
+        except TimeoutError:
+            raise BusError(
+                f"Zenoh session did not reopen within {self._config.open_timeout_s} s"
+            ) from None
+        except zenoh.ZError as exc:
+            raise BusError(f"cannot reopen Zenoh session: {exc}") from exc
+        self._session = session
+        for sub in list(self._subscriptions):
+            sub._zenoh = sub._declare(session)
+        for box in list(self._mailboxes):
+            box._subscriber = box._declare(session)
+        for token in self._tokens:
+            token._redeclare(session)
+        self.reopened += 1
+        log.warning("zenoh session reopened as %s", session.zid())
 
     @property
     def zid(self) -> str:
@@ -318,9 +358,10 @@ class Bus:
 
         origin = zenoh.Locality.REMOTE if remote_only else zenoh.Locality.ANY
         handler = self._handler(sub, convert)
-        sub._zenoh = [
-            self._session.declare_subscriber(k, handler, allowed_origin=origin) for k in keyexprs
+        sub._declare = lambda session: [
+            session.declare_subscriber(k, handler, allowed_origin=origin) for k in keyexprs
         ]
+        sub._zenoh = sub._declare(self._session)
         self._subscriptions.add(sub)
         return sub
 
@@ -332,8 +373,12 @@ class Bus:
         :meth:`subscribe` per message. When the ring is full the oldest samples go.
         """
         origin = zenoh.Locality.REMOTE if remote_only else zenoh.Locality.ANY
-        ring: Any = zenoh.handlers.RingChannel(capacity)
-        box = Mailbox(self, self._session.declare_subscriber(keyexpr, ring, allowed_origin=origin))
+
+        def declare(session: Any) -> Any:
+            ring: Any = zenoh.handlers.RingChannel(capacity)
+            return session.declare_subscriber(keyexpr, ring, allowed_origin=origin)
+
+        box = Mailbox(self, declare)
         self._mailboxes.add(box)
         return box
 
@@ -350,11 +395,11 @@ class Bus:
         def convert(sample: Any) -> LivelinessChange:
             return LivelinessChange(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
 
-        sub._zenoh = [
-            self._session.liveliness().declare_subscriber(
-                keyexpr, self._handler(sub, convert), history=history
-            )
+        handler = self._handler(sub, convert)
+        sub._declare = lambda session: [
+            session.liveliness().declare_subscriber(keyexpr, handler, history=history)
         ]
+        sub._zenoh = sub._declare(self._session)
         self._subscriptions.add(sub)
         return sub
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -82,6 +82,23 @@ class LiveSet:
             return [MembershipEvent("loss", uav, t_s)]
         return []
 
+    def retain(self, present: Iterable[str], t_s: float) -> list[MembershipEvent]:
+        """Keep only the tokens whose keys are in ``present`` (a fresh query); the losses.
+
+        After the bus reopened its session, no DELETE reaches it for a token that went away
+        in between: this settles them.
+        """
+        parsed = [keys.parse(self.mission, key) for key in present]
+        alive = {(p.uav, p.instance or "") for p in parsed
+                 if p is not None and p.topic is Topic.ALIVE and p.uav is not None}
+        events: list[MembershipEvent] = []
+        for uav, instances in list(self._instances.items()):
+            for instance in list(instances):
+                if (uav, instance) not in alive:
+                    gone = LivelinessChange(keys.alive(self.mission, uav, instance), False)
+                    events += self.apply(gone, t_s)
+        return events
+
 
 class Membership:
     """Holds this agent's token and watches everyone's; notify-style listeners.
@@ -132,6 +149,18 @@ class Membership:
         """Until the watch is declared and the own token announced."""
         await self._running.wait()
 
+    def _emit(self, events: list[MembershipEvent]) -> None:
+        for event in events:
+            log.info("%s: %s %s", self.uav, event.kind, event.uav)
+            for callback in list(self._listeners):
+                callback(event)
+        self._changed.set()
+
+    async def resync(self, timeout_s: float = 1.0) -> None:
+        """After :meth:`Bus.reopen`: report the tokens that went away meanwhile as losses."""
+        present = await self._bus.alive_keys(keys.alive_all(self.mission), timeout_s)
+        self._emit(self._live.retain(present, self._clock()))
+
     async def run(self) -> None:
         """Watch first (so no join is missed), then declare the own token; until cancelled."""
         sub = self._bus.liveliness(keys.alive_all(self.mission), history=True)
@@ -139,11 +168,7 @@ class Membership:
         self._running.set()
         try:
             async for change in sub:
-                for event in self._live.apply(change, self._clock()):
-                    log.info("%s: %s %s", self.uav, event.kind, event.uav)
-                    for callback in list(self._listeners):
-                        callback(event)
-                self._changed.set()
+                self._emit(self._live.apply(change, self._clock()))
         finally:
             token.undeclare()
             sub.close()

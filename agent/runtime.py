@@ -47,7 +47,7 @@ import numpy as np
 import pymap3d
 
 from agent import keys
-from agent.bus import Bus, BusConfig, new_instance_id
+from agent.bus import Bus, BusConfig, BusError, new_instance_id
 from agent.clock import MissionClock
 from agent.config import Mission
 from agent.epoch import (
@@ -119,6 +119,8 @@ _LEAD_S = 1.5
 _REPLAN_AHEAD_S = 0.3
 """A replan in flight starts where the vehicle will be this long from now [s, wall]."""
 _ARRIVED_M = 5.0
+_HEAL_COOLDOWN_S = 10.0
+"""Shortest time between two reopenings of the Zenoh session [s, protocol clock]."""
 
 
 @dataclass(frozen=True)
@@ -183,6 +185,8 @@ class Agent:
         self._vehicle: Vehicle | None = None
         self._membership: Membership | None = None
         self._plan_task: asyncio.Task[None] | None = None
+        self._joined_s: dict[str, float] = {}
+        """When each peer's token last appeared [s, protocol clock]."""
 
     # ------------------------------------------------------------------ clocks
 
@@ -266,6 +270,7 @@ class Agent:
                         tg.create_task(self._publish_state(bus), name="state")
                         tg.create_task(self._lifecycle(vehicle), name="lifecycle")
                         tg.create_task(self._tick(), name="tick")
+                        tg.create_task(self._heal(bus, membership), name="heal")
                 finally:
                     notifier.stopping(f"{self.me}: stopping")
                     self.status = Status.STOPPING
@@ -292,6 +297,8 @@ class Agent:
     def _on_membership(self, event: MembershipEvent) -> None:
         kind = {"join": "member_joined", "loss": "member_lost", "duplicate": "duplicate_id"}
         self.events.emit(kind[event.kind], uav=event.uav)
+        if event.kind == "join":
+            self._joined_s[event.uav] = self._proto_now()
         if event.kind == "loss" and event.uav in self.last_commit:
             self.ghosts[event.uav] = self.last_commit[event.uav]
         elif event.kind == "join":
@@ -299,6 +306,52 @@ class Agent:
         if event.kind == "loss":
             self.peers.pop(event.uav, None)
         self._feed_live()
+
+    def _silent_peers(self, since_s: float) -> list[str]:
+        """Peers with a live token but no State since ``since_s`` (or since they joined)."""
+        live = self._membership.live if self._membership is not None else frozenset()
+        silent = []
+        for uav in live - {self.me}:
+            peer = self.peers.get(uav)
+            heard_s = max(peer.received_s if peer is not None else -math.inf,
+                          self._joined_s.get(uav, -math.inf))
+            if heard_s < since_s:
+                silent.append(uav)
+        return sorted(silent)
+
+    async def _heal(self, bus: Bus, membership: Membership) -> None:
+        """Reopen the Zenoh session when a peer's token is live but its State stopped coming.
+
+        A token without traffic is a transport that Zenoh left half-open (seen after a peer was
+        frozen for longer than the lease, see :meth:`agent.bus.Bus.reopen`): that peer and
+        this agent cannot hear each other, and neither would notice. A live agent publishes
+        State at ``state_rate_hz``; silence for ``3 lease + 5 periods`` is not load. The check
+        restarts its clock after this process itself stalled (SIGSTOP), since then every
+        peer looks silent until its next State arrives.
+        """
+        a = self.mission.agent
+        silent_s = 3 * a.lease_s + 5 / a.state_rate_hz
+        period_s = 0.5
+        last_check = baseline = last_heal = self._proto_now()
+        while True:
+            await asyncio.sleep(period_s)
+            now = self._proto_now()
+            if now - last_check > 2 * period_s + 0.5:
+                baseline = now  # this process was stalled: give the peers time to be heard
+            last_check = now
+            silent = self._silent_peers(max(baseline, now - silent_s))
+            if not silent or now - last_heal < _HEAL_COOLDOWN_S or now - baseline < silent_s:
+                continue
+            last_heal = now
+            log.warning("%s: no State from %s for %.1f s although live: reopening Zenoh",
+                        self.me, ", ".join(silent), silent_s)
+            self.events.emit("bus_reopened", silent=silent)
+            try:
+                await bus.reopen()
+                await membership.resync()
+            except BusError as exc:
+                log.error("%s: %s", self.me, exc)
+            baseline = self._proto_now()
 
     def _participants(self) -> set[str]:
         """Live UAVs at cruise altitude: the members of the next epoch."""

@@ -22,9 +22,9 @@ from typing import TypeVar
 import pytest
 
 from agent import keys
-from agent.bus import Bus, BusConfig, BusError, Subscription, new_instance_id
+from agent.bus import Bus, BusConfig, BusError, LivelinessChange, Subscription, new_instance_id
 from agent.keys import Topic
-from agent.membership import Membership, MembershipEvent
+from agent.membership import LiveSet, Membership, MembershipEvent
 from agent.messages import Decoder, State, Status, encode
 
 MISSION = "bus-test"
@@ -310,3 +310,83 @@ async def test_mailbox_keeps_the_latest_samples_for_a_batch_drain() -> None:
         assert {k for k, _ in got} == {key}
         box.close()
         assert box.drain() == []
+
+
+async def test_reopen_keeps_subscriptions_mailboxes_and_the_token_and_settles_lost_tokens() -> None:
+    """A reopened session has a new Zenoh id; what was declared works again on it, the peers
+    see this agent leave and come back, and a token that left meanwhile becomes a loss."""
+    ports = [free_port() for _ in range(3)]
+    events: list[MembershipEvent] = []
+    async with (
+        Bus.open(config(ports[0], (ports[1], ports[2]))) as bus1,
+        Bus.open(config(ports[1], (ports[0],))) as bus2,
+        asyncio.TaskGroup() as tg,
+    ):
+        m1 = Membership(bus1, MISSION, "uav1", new_instance_id())
+        m2 = Membership(bus2, MISSION, "uav2", new_instance_id())
+        seen_by_2: list[MembershipEvent] = []
+        m1.listen(events.append)
+        m2.listen(seen_by_2.append)
+        tasks = [tg.create_task(m1.run()), tg.create_task(m2.run())]
+        key1 = keys.uav_key(MISSION, Topic.STATE, "uav1")
+        key2 = keys.uav_key(MISSION, Topic.STATE, "uav2")
+        at_1 = bus1.subscribe(key2)
+        box_1 = bus1.mailbox(key2)
+        at_2 = bus2.subscribe(key1)
+        async with Bus.open(config(ports[2], (ports[0],))) as bus3:
+            m3 = Membership(bus3, MISSION, "uav3", new_instance_id())
+            task3 = tg.create_task(m3.run())
+            await m1.wait_for(lambda live: live == {"uav1", "uav2", "uav3"}, 5)
+            await m2.wait_for(lambda live: "uav1" in live, 5)
+            await route_ready(bus2, key2, at_1)
+            box_1.drain()
+            zid = bus1.zid
+            # uav3 leaves while uav1's session is being replaced: no DELETE reaches uav1.
+            closing = asyncio.ensure_future(bus1.reopen())
+            await asyncio.sleep(0)
+            task3.cancel()
+        await closing
+        await m1.resync()
+        assert bus1.zid != zid and bus1.reopened == 1
+        await m1.wait_for(lambda live: live == {"uav1", "uav2"}, 5)
+        await m2.wait_for(
+            lambda live: (
+                "uav1" in live and any(e.kind == "loss" and e.uav == "uav1" for e in seen_by_2)
+            ),
+            10,
+        )
+        await route_ready(bus2, key2, at_1)
+        await route_ready(bus1, key1, at_2)
+        bus2.publish(key2, b"after")
+        async with asyncio.timeout(5):
+            while not any(p == b"after" for _, p in box_1.drain()):
+                await asyncio.sleep(0.02)
+        for t in tasks:
+            t.cancel()
+    assert ("loss", "uav3") in [(e.kind, e.uav) for e in events]
+    assert [(e.kind, e.uav) for e in seen_by_2 if e.uav == "uav1"] == [
+        ("join", "uav1"),
+        ("loss", "uav1"),
+        ("join", "uav1"),
+    ]
+
+
+def test_retain_turns_tokens_missing_from_a_fresh_query_into_losses() -> None:
+    live = LiveSet(MISSION)
+    for uav, inst in [
+        ("uav1", "aaaa1111"),
+        ("uav2", "bbbb2222"),
+        ("uav2", "cccc3333"),
+        ("uav3", "dddd4444"),
+    ]:
+        live.apply(LivelinessChange(keys.alive(MISSION, uav, inst), True), 0.0)
+    assert live.duplicates == {"uav2"}
+    present = [
+        keys.alive(MISSION, "uav1", "aaaa1111"),
+        keys.alive(MISSION, "uav2", "cccc3333"),
+        "someone/else/entirely",
+    ]
+    events = live.retain(present, 5.0)
+    assert [(e.kind, e.uav, e.t_s) for e in events] == [("loss", "uav3", 5.0)]
+    assert live.live == {"uav1", "uav2"} and not live.duplicates
+    assert live.retain(present, 6.0) == []
