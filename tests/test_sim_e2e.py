@@ -1,20 +1,20 @@
 """The whole swarm in ``sim``: real agents, real vehicles, judged on the ground truth.
 
-Skipped until the agent runtime (``agent/runtime.py``) is merged. Each case runs the paper's
-4-UAV scene through ``swarmplan sim`` and asserts on its report: every surviving UAV reached its
+Each case flies the paper's 4-UAV scene through ``swarmplan sim`` (two flights at a time in the
+background, see :mod:`tests.flights`) and asserts on its report: every surviving UAV reached its
 target, the flown separation never fell below d_s (ghosts included), no sample entered a
 threat, and all agents computed the same allocation digest in every epoch.
 """
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
+
+from tests.flights import Flight, FlightResult, Flights, module_flights
 
 ROOT = Path(__file__).resolve().parent.parent
 MISSION = ROOT / "mission_configs" / "paper-4uav.yaml"
@@ -25,26 +25,36 @@ pytestmark = [
     # its checks (flown separation a metre under d_s behind a ghost, the end-of-run race of
     # sim's target check); reported on issue 4. One rerun, shown as R in the output.
     pytest.mark.flaky(reruns=1),
-    pytest.mark.skipif(
-        not (ROOT / "agent" / "runtime.py").exists(), reason="agent runtime not merged yet"
-    ),
     pytest.mark.skipif(not MISSION.exists(), reason="mission_configs/paper-4uav.yaml missing"),
 ]
 
 
-def run_sim(tmp_path: Path, *faults: str) -> tuple[int, dict[str, Any], str]:
-    report = tmp_path / "report.json"
-    track = tmp_path / "track.csv"
-    argv = [
-        sys.executable, "-m", "agent", "sim", str(MISSION), "--speedup", "5", "--duration", "120",
-        "--quiet", "--report", str(report), "--track", str(track), "--logs", str(tmp_path / "logs"),
-        *faults,
-    ]  # fmt: skip
-    proc = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=300)
-    assert report.exists(), proc.stdout + proc.stderr
-    rows = track.read_text().splitlines()
-    assert rows[0] == "t_s,uav,lat,lon,alt_m" and len(rows) > 100
-    return proc.returncode, json.loads(report.read_text()), proc.stdout + proc.stderr
+FLIGHTS = {
+    "test_paper_scene_four_uavs_with_skewed_clocks": Flight(
+        MISSION, ("--clock-skew", "uav1=4.0", "--clock-skew", "uav3=-2.5")
+    ),
+    "test_kill_agent_mid_flight_survivors_replan_around_the_ghost": Flight(
+        MISSION, ("--kill-agent", "uav2@6")
+    ),
+    "test_kill_uav_survivors_replan": Flight(MISSION, ("--kill-uav", "uav4@5")),
+    "test_join_mid_flight": Flight(MISSION, ("--join", "uav5@4")),
+    "test_freeze_and_thaw_rejoins_cleanly": Flight(
+        MISSION, ("--freeze", "uav1@3", "--thaw", "uav1@7")
+    ),
+}
+
+
+@pytest.fixture(scope="module")
+def flights(
+    request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
+) -> Iterator[Flights]:
+    yield from module_flights(request, tmp_path_factory.mktemp("flights"), FLIGHTS)
+
+
+@pytest.fixture
+def flight(flights: Flights, request: pytest.FixtureRequest) -> FlightResult:
+    """This test's flight (flown in the background with the module's others)."""
+    return flights.take(request.node.originalname)
 
 
 def assert_safe_and_arrived(rep: dict[str, Any], output: str) -> None:
@@ -63,18 +73,18 @@ def assert_safe_and_arrived(rep: dict[str, Any], output: str) -> None:
     assert digests and all(len(d) == 1 for d in digests.values()), digests
 
 
-def test_paper_scene_four_uavs_with_skewed_clocks(tmp_path: Path) -> None:
+def test_paper_scene_four_uavs_with_skewed_clocks(flight: FlightResult) -> None:
     """Two agents' wall clocks are off by seconds: plans are relative to each announcement's
     receipt, so the swarm still flies in step."""
-    code, rep, out = run_sim(tmp_path, "--clock-skew", "uav1=4.0", "--clock-skew", "uav3=-2.5")
+    code, rep, out = flight.code, flight.report, flight.output
     assert code == 0, out
     assert sorted(rep["uavs"]) == ["uav1", "uav2", "uav3", "uav4"]
     assert_safe_and_arrived(rep, out)
     assert all(e["missions_uploaded"] >= 1 for e in rep["uavs"].values())
 
 
-def test_kill_agent_mid_flight_survivors_replan_around_the_ghost(tmp_path: Path) -> None:
-    code, rep, out = run_sim(tmp_path, "--kill-agent", "uav2@6")
+def test_kill_agent_mid_flight_survivors_replan_around_the_ghost(flight: FlightResult) -> None:
+    code, rep, out = flight.code, flight.report, flight.output
     assert code == 0, out
     assert rep["faults"][0]["kind"] == "kill-agent" and rep["faults"][0]["uav"] == "uav2"
     assert rep["uavs"]["uav2"]["agent"] == "killed"
@@ -84,16 +94,16 @@ def test_kill_agent_mid_flight_survivors_replan_around_the_ghost(tmp_path: Path)
     assert all(r["total_s"] is not None for r in replans), replans
 
 
-def test_kill_uav_survivors_replan(tmp_path: Path) -> None:
-    code, rep, out = run_sim(tmp_path, "--kill-uav", "uav4@5")
+def test_kill_uav_survivors_replan(flight: FlightResult) -> None:
+    code, rep, out = flight.code, flight.report, flight.output
     assert code == 0, out
     assert rep["uavs"]["uav4"]["vehicle"] == "killed" and rep["uavs"]["uav4"]["agent"] == "killed"
     assert_safe_and_arrived(rep, out)
     assert [f["kind"] for f in rep["faults"]] == ["kill-uav"]
 
 
-def test_join_mid_flight(tmp_path: Path) -> None:
-    code, rep, out = run_sim(tmp_path, "--join", "uav5@4")
+def test_join_mid_flight(flight: FlightResult) -> None:
+    code, rep, out = flight.code, flight.report, flight.output
     assert code == 0, out
     assert rep["uavs"]["uav5"]["joined"] and rep["uavs"]["uav5"]["reached_target"]
     assert rep["uavs"]["uav5"]["missions_uploaded"] >= 1
@@ -105,8 +115,8 @@ def test_join_mid_flight(tmp_path: Path) -> None:
     reason="known, reported on issue 4: the thawed agent is rank 0 and replans against ghosts "
     "only; it can cut into a lower-priority UAV that cannot escape in time (19.3 m flown, d_s 20)",
 )
-def test_freeze_and_thaw_rejoins_cleanly(tmp_path: Path) -> None:
-    code, rep, out = run_sim(tmp_path, "--freeze", "uav1@3", "--thaw", "uav1@7")
+def test_freeze_and_thaw_rejoins_cleanly(flight: FlightResult) -> None:
+    code, rep, out = flight.code, flight.report, flight.output
     assert code == 0, out
     assert_safe_and_arrived(rep, out)
     lost = [r for r in rep["summary"]["replans"] if r["fault"] == "freeze"]
