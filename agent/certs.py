@@ -45,9 +45,8 @@ def _write(path: Path, data: bytes, mode: int) -> None:
     os.chmod(path, mode)
 
 
-def create_pki(
-    out: Path, uavs: Sequence[str], *, days: int = 365, overwrite: bool = False
-) -> SwarmPki:
+def create_pki(out: Path, uavs: Sequence[str], *, days: int = 365,
+               overwrite: bool = False) -> SwarmPki:
     """Write a CA and one certificate and key per UAV under ``out``.
 
     Raises:
@@ -73,42 +72,25 @@ def create_pki(
     pem = serialization.Encoding.PEM
 
     def name(common: str) -> x509.Name:
-        return x509.Name(
-            [
-                x509.NameAttribute(NameOID.ORGANIZATION_NAME, "swarmplan"),
-                x509.NameAttribute(NameOID.COMMON_NAME, common),
-            ]
-        )
+        return x509.Name([x509.NameAttribute(NameOID.ORGANIZATION_NAME, "swarmplan"),
+                          x509.NameAttribute(NameOID.COMMON_NAME, common)])
 
     def key_bytes(key: ec.EllipticCurvePrivateKey) -> bytes:
-        return key.private_bytes(
-            pem, serialization.PrivateFormat.PKCS8, serialization.NoEncryption()
-        )
+        return key.private_bytes(pem, serialization.PrivateFormat.PKCS8,
+                                 serialization.NoEncryption())
 
     ca_key = ec.generate_private_key(ec.SECP256R1())
     ca_cert = (
         x509.CertificateBuilder()
-        .subject_name(name("swarmplan-ca"))
-        .issuer_name(name("swarmplan-ca"))
-        .public_key(ca_key.public_key())
-        .serial_number(x509.random_serial_number())
+        .subject_name(name("swarmplan-ca")).issuer_name(name("swarmplan-ca"))
+        .public_key(ca_key.public_key()).serial_number(x509.random_serial_number())
         .not_valid_before(now - datetime.timedelta(minutes=5))
         .not_valid_after(now + datetime.timedelta(days=days))
         .add_extension(x509.BasicConstraints(ca=True, path_length=0), critical=True)
-        .add_extension(
-            x509.KeyUsage(
-                digital_signature=False,
-                content_commitment=False,
-                key_encipherment=False,
-                data_encipherment=False,
-                key_agreement=False,
-                key_cert_sign=True,
-                crl_sign=True,
-                encipher_only=False,
-                decipher_only=False,
-            ),
-            critical=True,
-        )
+        .add_extension(x509.KeyUsage(
+            digital_signature=False, content_commitment=False, key_encipherment=False,
+            data_encipherment=False, key_agreement=False, key_cert_sign=True, crl_sign=True,
+            encipher_only=False, decipher_only=False), critical=True)
         .sign(ca_key, hashes.SHA256())
     )
     ca_pem = ca_cert.public_bytes(pem)
@@ -120,23 +102,16 @@ def create_pki(
         key = ec.generate_private_key(ec.SECP256R1())
         cert = (
             x509.CertificateBuilder()
-            .subject_name(name(uav))
-            .issuer_name(ca_cert.subject)
-            .public_key(key.public_key())
-            .serial_number(x509.random_serial_number())
+            .subject_name(name(uav)).issuer_name(ca_cert.subject)
+            .public_key(key.public_key()).serial_number(x509.random_serial_number())
             .not_valid_before(now - datetime.timedelta(minutes=5))
             .not_valid_after(now + datetime.timedelta(days=days))
             .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
-            .add_extension(
-                x509.SubjectAlternativeName([x509.DNSName(uav), x509.DNSName("localhost")]),
-                critical=False,
-            )
-            .add_extension(
-                x509.ExtendedKeyUsage(
-                    [ExtendedKeyUsageOID.SERVER_AUTH, ExtendedKeyUsageOID.CLIENT_AUTH]
-                ),
-                critical=False,
-            )
+            .add_extension(x509.SubjectAlternativeName(
+                [x509.DNSName(uav), x509.DNSName("localhost")]), critical=False)
+            .add_extension(x509.ExtendedKeyUsage(
+                [ExtendedKeyUsageOID.SERVER_AUTH, ExtendedKeyUsageOID.CLIENT_AUTH]),
+                critical=False)
             .sign(ca_key, hashes.SHA256())
         )
         d = out / uav

@@ -22,8 +22,7 @@ EXIT_BAD_INPUT = 2
 # ``add_arguments(parser)`` and ``run(args) -> int``.
 COMMANDS: dict[str, tuple[str | None, str]] = {
     "validate": (
-        "agent.cmd_validate",
-        "check a mission YAML; print ok or every error with its field path",
+        "agent.cmd_validate", "check a mission YAML; print ok or every error with its field path"
     ),
     "plan": ("agent.cmd_plan", "plan the mission's fleet offline exactly as the swarm would"),
     "schema": ("agent.cmd_schema", "write the mission YAML's JSON Schema, for editors"),

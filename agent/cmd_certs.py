@@ -33,8 +33,6 @@ def run(args: argparse.Namespace) -> int:
     except OSError as exc:
         print(f"swarmplan certs: cannot write {args.out}: {exc}", file=sys.stderr)
         return 1
-    print(
-        f"swarm CA {pki.ca_cert}; {len(pki.uav_dirs)} UAVs: "
-        + ", ".join(f"{u} -> {d}" for u, d in pki.uav_dirs.items())
-    )
+    print(f"swarm CA {pki.ca_cert}; {len(pki.uav_dirs)} UAVs: "
+          + ", ".join(f"{u} -> {d}" for u, d in pki.uav_dirs.items()))
     return 0

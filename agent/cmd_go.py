@@ -18,19 +18,10 @@ __all__ = ["add_arguments", "run"]
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("mission", type=Path, help="mission YAML (its name is the Zenoh namespace)")
     p.add_argument("--zenoh", type=Path, default=None, help="Zenoh JSON5 config file")
-    p.add_argument(
-        "--connect",
-        action="append",
-        default=[],
-        metavar="ENDPOINT",
-        help="agent or router endpoint to connect to (repeatable)",
-    )
-    p.add_argument(
-        "--repeat-s",
-        type=float,
-        default=2.0,
-        help="keep repeating the go this long, so late joiners hear it [s]",
-    )
+    p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                   help="agent or router endpoint to connect to (repeatable)")
+    p.add_argument("--repeat-s", type=float, default=2.0,
+                   help="keep repeating the go this long, so late joiners hear it [s]")
 
 
 async def send_go(mission_name: str, bus_config: BusConfig, repeat_s: float) -> None:
@@ -55,11 +46,8 @@ def run(args: argparse.Namespace) -> int:
         for line in exc.errors:
             print(f"  {line}", file=sys.stderr)
         return 2
-    config = BusConfig(
-        connect=tuple(args.connect),
-        config_file=args.zenoh,
-        multicast_scouting=None if args.zenoh else not args.connect,
-    )
+    config = BusConfig(connect=tuple(args.connect), config_file=args.zenoh,
+                       multicast_scouting=None if args.zenoh else not args.connect)
     try:
         asyncio.run(send_go(mission.name, config, args.repeat_s))
     except BusError as exc:

@@ -73,18 +73,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("mission", metavar="MISSION.yaml", help="the mission to plan")
     parser.add_argument("--json", type=Path, metavar="F", help="write the plan JSON to F")
     parser.add_argument("--png", type=Path, metavar="F", help="draw the plan into F (PNG)")
-    parser.add_argument(
-        "--qgc",
-        type=Path,
-        metavar="DIR",
-        help="write one QGroundControl .plan file per UAV into DIR",
-    )
-    parser.add_argument(
-        "--geojson", type=Path, metavar="F", help="write trajectories and areas as GeoJSON to F"
-    )
-    parser.add_argument(
-        "--seed", type=int, metavar="N", help="override allocation.seed (the round's shared seed)"
-    )
+    parser.add_argument("--qgc", type=Path, metavar="DIR",
+                        help="write one QGroundControl .plan file per UAV into DIR")
+    parser.add_argument("--geojson", type=Path, metavar="F",
+                        help="write trajectories and areas as GeoJSON to F")
+    parser.add_argument("--seed", type=int, metavar="N",
+                        help="override allocation.seed (the round's shared seed)")
 
 
 def _round(values: Any, decimals: int) -> list[Any]:
@@ -119,9 +113,8 @@ def plan_document(mission: Mission, plan: PlanLike, seed: int) -> dict[str, Any]
             entry.update(
                 speed_m_s=traj.speed_m_s,
                 waypoints_enu=_round(traj.waypoints, 3),
-                waypoints_geodetic=[
-                    [round(lat, 9), round(lon, 9), round(alt, 3)] for lat, lon, alt in geo.tolist()
-                ],
+                waypoints_geodetic=[[round(lat, 9), round(lon, 9), round(alt, 3)]
+                                    for lat, lon, alt in geo.tolist()],
                 length_m=round(traj.length_m, 3),
             )
         else:
@@ -135,14 +128,10 @@ def plan_document(mission: Mission, plan: PlanLike, seed: int) -> dict[str, Any]
         "safe_distance_m": scene.safe_distance_m,
         "cruise_altitude_m": scene.cruise_altitude_m,
         "seed": seed,
-        "threats": [
-            {"name": t.name, "center_enu": list(t.center), "radius_m": t.radius_m}
-            for t in scene.threats
-        ],
-        "channels": [
-            {"name": c.name, "gate_enu": [list(p) for p in c.gate], "value": c.value}
-            for c in scene.channels
-        ],
+        "threats": [{"name": t.name, "center_enu": list(t.center), "radius_m": t.radius_m}
+                    for t in scene.threats],
+        "channels": [{"name": c.name, "gate_enu": [list(p) for p in c.gate], "value": c.value}
+                     for c in scene.channels],
         "allocation": {u.id: plan.allocation[u.id] for u in mission.fleet},
         "objective": round(float(plan.objective), 6),
         "allocation_time_s": round(float(plan.allocation_time_s), 4),
@@ -158,16 +147,10 @@ def summary_lines(mission: Mission, doc: Mapping[str, Any], wall_s: float) -> li
     ids = list(doc["uavs"])
     w_id = max(len("UAV"), *(len(i) for i in ids))
     widths = [max(3, len(c)) for c in channels]
-    lines = [
-        f"{doc['mission']}: {len(ids)} UAVs over {len(channels)} channels, objective "
-        f"{doc['objective']:.4f} (eq. 1), seed {doc['seed']}",
-        "",
-    ]
-    lines.append(
-        "  ".join(
-            [f"{'UAV':<{w_id}}", *(f"{c:>{w}}" for c, w in zip(channels, widths, strict=True))]
-        )
-    )
+    lines = [f"{doc['mission']}: {len(ids)} UAVs over {len(channels)} channels, objective "
+             f"{doc['objective']:.4f} (eq. 1), seed {doc['seed']}", ""]
+    lines.append("  ".join([f"{'UAV':<{w_id}}", *(f"{c:>{w}}" for c, w in zip(channels, widths,
+                                                                                strict=True))]))
     for uav_id in ids:
         chosen = doc["allocation"][uav_id]
         cells = [f"{int(c == chosen):>{w}}" for c, w in zip(channels, widths, strict=True)]
@@ -178,15 +161,11 @@ def summary_lines(mission: Mission, doc: Mapping[str, Any], wall_s: float) -> li
     for uav_id, u in doc["uavs"].items():
         length = u["length_m"]
         total += length or 0.0
-        status = (
-            "ok"
-            if u["feasible"]
-            else "INFEASIBLE: " + "; ".join(f"{v['kind']} {v['detail']}" for v in u["violations"])
-        )
+        status = "ok" if u["feasible"] else "INFEASIBLE: " + "; ".join(
+            f"{v['kind']} {v['detail']}" for v in u["violations"])
         length_text = f"{length:9.1f}" if length is not None else f"{'-':>9}"
-        lines.append(
-            f"{uav_id:<{w_id}}  {u['channel']:<10} {length_text} {u['plan_time_s']:11.3f}  {status}"
-        )
+        lines.append(f"{uav_id:<{w_id}}  {u['channel']:<10} {length_text} "
+                     f"{u['plan_time_s']:11.3f}  {status}")
     lines.append(f"{'total':<{w_id}}  {'':<10} {total:9.1f}")
     sep = doc["min_separation_m"]
     d_s = doc["safe_distance_m"]
@@ -196,11 +175,9 @@ def summary_lines(mission: Mission, doc: Mapping[str, Any], wall_s: float) -> li
         verdict = "ok" if sep >= d_s else "BELOW d_s"
         lines.append(f"min separation: {sep:.1f} m, d_s {d_s:g} m: {verdict}")
     plan_times = [u["plan_time_s"] for u in doc["uavs"].values()]
-    lines.append(
-        f"time: allocation {doc['allocation_time_s']:.3f} s, planning "
-        f"{sum(plan_times):.3f} s in all (slowest UAV {max(plan_times):.3f} s), "
-        f"wall {wall_s:.2f} s"
-    )
+    lines.append(f"time: allocation {doc['allocation_time_s']:.3f} s, planning "
+                 f"{sum(plan_times):.3f} s in all (slowest UAV {max(plan_times):.3f} s), "
+                 f"wall {wall_s:.2f} s")
     return lines
 
 
@@ -260,11 +237,8 @@ def run(args: argparse.Namespace) -> int:
         return _bad_input(args.mission, exc.errors)
     errors = _check_outputs(args)
     if not mission.fleet:
-        errors.insert(
-            0,
-            "fleet: is empty; plan needs the UAVs and their starts "
-            "(fleet: [{id: uav1, start: [e, n]}, ...])",
-        )
+        errors.insert(0, "fleet: is empty; plan needs the UAVs and their starts "
+                         "(fleet: [{id: uav1, start: [e, n]}, ...])")
     if errors:
         return _bad_input(args.mission, errors)
     try:
@@ -285,6 +259,7 @@ def run(args: argparse.Namespace) -> int:
     _write_outputs(args, mission, doc)
     print("\n".join(summary_lines(mission, doc, wall_s)))
     if not doc["feasible"]:
-        print("swarmplan plan: some UAVs have no feasible trajectory (see above)", file=sys.stderr)
+        print("swarmplan plan: some UAVs have no feasible trajectory (see above)",
+              file=sys.stderr)
         return EXIT_FAILURE
     return EXIT_OK

@@ -24,39 +24,20 @@ log = logging.getLogger("agent.cli")
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mission", required=True, type=Path, help="mission YAML")
     p.add_argument("--id", required=True, dest="uav_id", help="this UAV's id (e.g. uav1)")
-    p.add_argument(
-        "--vehicle",
-        required=True,
-        help="MAVSDK connection URL of the autopilot, e.g. udpin://0.0.0.0:14540 "
-        "or serial:///dev/ttyACM0:921600",
-    )
+    p.add_argument("--vehicle", required=True,
+                   help="MAVSDK connection URL of the autopilot, e.g. udpin://0.0.0.0:14540 "
+                        "or serial:///dev/ttyACM0:921600")
     p.add_argument("--zenoh", type=Path, default=None, help="Zenoh JSON5 config file")
-    p.add_argument(
-        "--listen",
-        action="append",
-        default=[],
-        metavar="ENDPOINT",
-        help="Zenoh endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)",
-    )
-    p.add_argument(
-        "--connect",
-        action="append",
-        default=[],
-        metavar="ENDPOINT",
-        help="Zenoh peer or router to connect to (repeatable)",
-    )
+    p.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
+                   help="Zenoh endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)")
+    p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                   help="Zenoh peer or router to connect to (repeatable)")
     p.add_argument("--multicast", action="store_true", help="enable Zenoh multicast scouting")
     p.add_argument("--events", type=Path, default=None, help="append events as JSON lines here")
-    p.add_argument(
-        "--clock-epoch",
-        type=float,
-        default=0.0,
-        metavar="UNIX_S",
-        help="t = 0 of the mission clock (sim shares it with the vehicles)",
-    )
-    p.add_argument(
-        "--speedup", type=float, default=1.0, help="mission seconds per wall second (sim only)"
-    )
+    p.add_argument("--clock-epoch", type=float, default=0.0, metavar="UNIX_S",
+                   help="t = 0 of the mission clock (sim shares it with the vehicles)")
+    p.add_argument("--speedup", type=float, default=1.0,
+                   help="mission seconds per wall second (sim only)")
     p.add_argument("--clock-skew-s", type=float, default=0.0, help=argparse.SUPPRESS)
     p.add_argument("--log-level", default="INFO")
 
@@ -66,9 +47,7 @@ async def _main(args: argparse.Namespace) -> int:
 
     mission = load_mission(args.mission)
     bus = BusConfig(
-        listen=tuple(args.listen),
-        connect=tuple(args.connect),
-        config_file=args.zenoh,
+        listen=tuple(args.listen), connect=tuple(args.connect), config_file=args.zenoh,
         multicast_scouting=True if args.multicast else (None if args.zenoh else False),
         lease_s=mission.agent.lease_s,
     )
@@ -97,11 +76,8 @@ async def _main(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    logging.basicConfig(
-        level=args.log_level.upper(),
-        stream=sys.stderr,
-        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
-    )
+    logging.basicConfig(level=args.log_level.upper(), stream=sys.stderr,
+                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     try:
         with contextlib.suppress(KeyboardInterrupt):
             return asyncio.run(_main(args))

@@ -18,9 +18,8 @@ __all__ = ["add_arguments", "run"]
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the sub-command's arguments."""
-    parser.add_argument(
-        "--out", type=Path, metavar="F", help="write the schema to F instead of standard output"
-    )
+    parser.add_argument("--out", type=Path, metavar="F",
+                        help="write the schema to F instead of standard output")
 
 
 def run(args: argparse.Namespace) -> int:

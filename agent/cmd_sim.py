@@ -65,10 +65,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--quiet", action="store_true", help="no live status, only the summary")
     parser.add_argument(
-        "--clock-skew",
-        action="append",
-        default=[],
-        metavar="ID=S",
+        "--clock-skew", action="append", default=[], metavar="ID=S",
         help="offset that agent's wall clock by S seconds (plans must not care); repeatable",
     )
     parser.add_argument(

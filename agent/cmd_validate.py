@@ -29,14 +29,12 @@ def summary(mission: Mission) -> str:
     """One line an operator can read at a glance."""
     scene = mission.scene
     generated = " (generated)" if mission.channels_generated else ""
-    return (
-        f"{mission.name}: {_count(len(mission.fleet), 'UAV')}, "
-        f"{_count(len(scene.threats), 'threat')}, "
-        f"{_count(len(scene.channels), 'channel')}{generated}, "
-        f"{_count(len(mission.target_slots), 'target slot')}, "
-        f"d_s {scene.safe_distance_m:g} m, cruise {scene.cruise_altitude_m:g} m at "
-        f"{scene.speed_m_s:g} m/s"
-    )
+    return (f"{mission.name}: {_count(len(mission.fleet), 'UAV')}, "
+            f"{_count(len(scene.threats), 'threat')}, "
+            f"{_count(len(scene.channels), 'channel')}{generated}, "
+            f"{_count(len(mission.target_slots), 'target slot')}, "
+            f"d_s {scene.safe_distance_m:g} m, cruise {scene.cruise_altitude_m:g} m at "
+            f"{scene.speed_m_s:g} m/s")
 
 
 def run(args: argparse.Namespace) -> int:

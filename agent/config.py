@@ -72,12 +72,10 @@ class Origin:
         """
         pts = np.atleast_2d(np.asarray(enu, dtype=np.float64))
         up = pts[:, 2] if pts.shape[1] > 2 else np.zeros(len(pts))
-        lat, lon, _ = pymap3d.enu2geodetic(
-            pts[:, 0], pts[:, 1], up, self.lat, self.lon, self.alt, deg=True
-        )
-        return np.column_stack(
-            [np.asarray(lat, dtype=np.float64), np.asarray(lon, dtype=np.float64), self.alt + up]
-        )
+        lat, lon, _ = pymap3d.enu2geodetic(pts[:, 0], pts[:, 1], up, self.lat, self.lon,
+                                           self.alt, deg=True)
+        return np.column_stack([np.asarray(lat, dtype=np.float64),
+                                np.asarray(lon, dtype=np.float64), self.alt + up])
 
 
 @dataclass(frozen=True)
@@ -161,11 +159,8 @@ def _construct_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode) -> dict[
         key = loader.construct_object(key_node, deep=True)
         if isinstance(key, typing.Hashable) and key in seen:
             raise yaml.constructor.ConstructorError(
-                None,
-                None,
-                f"duplicate key {key!r} (first given on line {seen[key]})",
-                key_node.start_mark,
-            )
+                None, None, f"duplicate key {key!r} (first given on line {seen[key]})",
+                key_node.start_mark)
         if isinstance(key, typing.Hashable):
             seen[key] = key_node.start_mark.line + 1
     return loader.construct_mapping(node, deep=True)
@@ -200,23 +195,14 @@ def _line_of(node: yaml.Node | None, loc: Sequence[str | int]) -> int | None:
     line = node.start_mark.line + 1
     for part in loc:
         if isinstance(node, yaml.MappingNode):
-            match = next(
-                (
-                    (k, v)
-                    for k, v in node.value
-                    if isinstance(k, yaml.ScalarNode) and k.value == str(part)
-                ),
-                None,
-            )
+            match = next(((k, v) for k, v in node.value
+                          if isinstance(k, yaml.ScalarNode) and k.value == str(part)), None)
             if match is None:
                 break
             line = match[0].start_mark.line + 1
             node = match[1]
-        elif (
-            isinstance(node, yaml.SequenceNode)
-            and isinstance(part, int)
-            and 0 <= part < len(node.value)
-        ):
+        elif isinstance(node, yaml.SequenceNode) and isinstance(part, int) \
+                and 0 <= part < len(node.value):
             node = node.value[part]
             line = node.start_mark.line + 1
         else:
@@ -283,18 +269,15 @@ def _describe(err: Mapping[str, Any]) -> str:
         allowed = list(model.model_fields) if model else []
         close = difflib.get_close_matches(str(loc[-1]), allowed, n=1)
         guess = f"did you mean {close[0]!r}? " if close else ""
-        return f"{_path(loc)}: unknown key; {guess}allowed here: {', '.join(allowed)}"
+        return (f"{_path(loc)}: unknown key; {guess}allowed here: {', '.join(allowed)}")
     msg = str(err["msg"]).removeprefix("Value error, ")
     msg = msg.replace("Input should be a valid tuple", "must be a list like [east, north]")
     for noun in ("Input should", "String should", "Tuple should", "List should"):
         msg = msg.replace(noun, "must")
     msg = msg.replace(" after validation", "")
     if kind == "string_pattern_mismatch":
-        msg = (
-            "must use only lower-case letters, digits, '-' and '_'"
-            if loc == ("mission",)
-            else "must use only letters, digits, '-' and '_'"
-        )
+        msg = ("must use only lower-case letters, digits, '-' and '_'" if loc == ("mission",)
+               else "must use only letters, digits, '-' and '_'")
     return f"{_path(loc)}: {_show(err['input'])} {msg}"
 
 
@@ -309,12 +292,8 @@ def _with_line(text: str, node: yaml.Node | None, loc: Sequence[str | int]) -> s
 def _validate(data: Any, node: yaml.Node | None, source: str) -> MissionSpec:
     if not isinstance(data, dict):
         kind = "nothing" if data is None else type(data).__name__
-        raise MissionError(
-            [
-                f"{source}: the mission must be a YAML mapping of keys "
-                f"(mission:, origin:, ...), found {kind}"
-            ]
-        )
+        raise MissionError([f"{source}: the mission must be a YAML mapping of keys "
+                            f"(mission:, origin:, ...), found {kind}"])
     try:
         spec = MissionSpec.model_validate(data)
     except ValidationError as exc:
@@ -322,9 +301,8 @@ def _validate(data: Any, node: yaml.Node | None, source: str) -> MissionSpec:
         raise MissionError(errors) from None
     problems: list[Problem] = check_mission(spec, target_slots)
     if problems:
-        raise MissionError(
-            [_with_line(f"{_path(p.loc)}: {p.message}", node, p.loc) for p in problems]
-        )
+        raise MissionError([_with_line(f"{_path(p.loc)}: {p.message}", node, p.loc)
+                            for p in problems])
     return spec
 
 
@@ -360,24 +338,19 @@ def mission_from_spec(spec: MissionSpec) -> Mission:
     scene = Scene(
         threats=tuple(Threat(t.name, t.center, t.radius_m, t.value) for t in spec.threats),
         channels=tuple(Channel(c.name, c.gate, c.value) for c in channels),
-        geofence=Geofence(
-            tuple(spec.geofence.polygon), spec.geofence.max_altitude_m, spec.geofence.min_altitude_m
-        ),
+        geofence=Geofence(tuple(spec.geofence.polygon), spec.geofence.max_altitude_m,
+                          spec.geofence.min_altitude_m),
         safe_distance_m=spec.safe_distance_m,
         cruise_altitude_m=spec.cruise.altitude_m,
         speed_m_s=spec.cruise.speed_m_s,
     )
     a = spec.agent
     agent = AgentParams(
-        lease_s=a.lease_s,
-        state_rate_hz=a.state_rate_hz,
+        lease_s=a.lease_s, state_rate_hz=a.state_rate_hz,
         min_fleet=a.min_fleet if a.min_fleet is not None else max(1, len(spec.fleet)),
-        launch_wait_s=a.launch_wait_s,
-        debounce_s=a.debounce_s,
-        deviation_margin_m=a.deviation_margin_m,
-        on_shutdown=a.on_shutdown,
-        vehicle_max_speed_m_s=a.vehicle_max_speed_m_s,
-        acceptance_radius_m=a.acceptance_radius_m,
+        launch_wait_s=a.launch_wait_s, debounce_s=a.debounce_s,
+        deviation_margin_m=a.deviation_margin_m, on_shutdown=a.on_shutdown,
+        vehicle_max_speed_m_s=a.vehicle_max_speed_m_s, acceptance_radius_m=a.acceptance_radius_m,
     )
     p = spec.planner
     return Mission(
@@ -386,22 +359,15 @@ def mission_from_spec(spec: MissionSpec) -> Mission:
         scene=scene,
         start_area=Area(spec.start_area.center, spec.start_area.radius_m),
         target_area=Area(spec.target_area.center, spec.target_area.radius_m),
-        target_slots=target_slots(
-            spec.target_area.center, spec.target_area.radius_m, target_spacing_m(spec)
-        ),
+        target_slots=target_slots(spec.target_area.center, spec.target_area.radius_m,
+                                  target_spacing_m(spec)),
         fleet=tuple(FleetUav(u.id, u.start) for u in spec.fleet),
-        allocation=AllocationParams(
-            spec.allocation.energy_coefficient, spec.allocation.iterations, spec.allocation.seed
-        ),
-        planner=PlannerParams(
-            particles=p.particles,
-            iterations=p.iterations,
-            waypoints=p.waypoints,
-            variant=p.variant,
-            polish=p.polish,
-            threat_margin_m=p.threat_margin_m,
-            separation_margin_m=p.separation_margin_m,
-        ),
+        allocation=AllocationParams(spec.allocation.energy_coefficient,
+                                    spec.allocation.iterations, spec.allocation.seed),
+        planner=PlannerParams(particles=p.particles, iterations=p.iterations,
+                              waypoints=p.waypoints, variant=p.variant, polish=p.polish,
+                              threat_margin_m=p.threat_margin_m,
+                              separation_margin_m=p.separation_margin_m),
         agent=agent,
         channels_generated=spec.channels is None,
     )

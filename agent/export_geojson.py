@@ -24,9 +24,8 @@ __all__ = ["CIRCLE_VERTICES", "geojson_document"]
 CIRCLE_VERTICES = 64
 
 
-def _lonlat(
-    mission: Mission, enu: Sequence[Sequence[float]] | NDArray[np.float64]
-) -> list[list[float]]:
+def _lonlat(mission: Mission, enu: Sequence[Sequence[float]] | NDArray[np.float64]
+            ) -> list[list[float]]:
     geo = mission.origin.to_geodetic(enu)
     return [[round(lon, 9), round(lat, 9)] for lat, lon, _ in geo.tolist()]
 
@@ -42,9 +41,8 @@ def _ring(mission: Mission, enu: NDArray[np.float64]) -> list[list[float]]:
 
 def _circle(center: Point2, radius_m: float) -> NDArray[np.float64]:
     angles = np.linspace(0.0, 2.0 * math.pi, CIRCLE_VERTICES, endpoint=False)
-    return np.column_stack(
-        [center[0] + radius_m * np.cos(angles), center[1] + radius_m * np.sin(angles)]
-    )
+    return np.column_stack([center[0] + radius_m * np.cos(angles),
+                            center[1] + radius_m * np.sin(angles)])
 
 
 def _feature(geometry: dict[str, Any], **properties: Any) -> dict[str, Any]:
@@ -63,49 +61,20 @@ def geojson_document(mission: Mission, doc: Mapping[str, Any]) -> dict[str, Any]
         if not uav["waypoints_geodetic"]:
             continue
         line = [[lon, lat, alt] for lat, lon, alt in uav["waypoints_geodetic"]]
-        features.append(
-            _feature(
-                {"type": "LineString", "coordinates": line},
-                kind="trajectory",
-                uav=uav_id,
-                channel=uav["channel"],
-                length_m=uav["length_m"],
-                speed_m_s=uav["speed_m_s"],
-            )
-        )
+        features.append(_feature({"type": "LineString", "coordinates": line},
+                                 kind="trajectory", uav=uav_id, channel=uav["channel"],
+                                 length_m=uav["length_m"], speed_m_s=uav["speed_m_s"]))
     for t in scene.threats:
-        features.append(
-            _feature(
-                _polygon(_ring(mission, _circle(t.center, t.radius_m))),
-                kind="threat",
-                name=t.name,
-                radius_m=t.radius_m,
-            )
-        )
+        features.append(_feature(_polygon(_ring(mission, _circle(t.center, t.radius_m))),
+                                 kind="threat", name=t.name, radius_m=t.radius_m))
     for c in scene.channels:
-        features.append(
-            _feature(
-                {"type": "LineString", "coordinates": _lonlat(mission, c.gate)},
-                kind="gate",
-                channel=c.name,
-                value=c.value,
-            )
-        )
+        features.append(_feature({"type": "LineString", "coordinates": _lonlat(mission, c.gate)},
+                                 kind="gate", channel=c.name, value=c.value))
     fence = scene.geofence
-    features.append(
-        _feature(
-            _polygon(_ring(mission, np.asarray(fence.polygon, dtype=float))),
-            kind="geofence",
-            max_altitude_m=fence.max_altitude_m,
-            min_altitude_m=fence.min_altitude_m,
-        )
-    )
+    features.append(_feature(_polygon(_ring(mission, np.asarray(fence.polygon, dtype=float))),
+                             kind="geofence", max_altitude_m=fence.max_altitude_m,
+                             min_altitude_m=fence.min_altitude_m))
     for kind, area in (("start_area", mission.start_area), ("target_area", mission.target_area)):
-        features.append(
-            _feature(
-                _polygon(_ring(mission, _circle(area.center, area.radius_m))),
-                kind=kind,
-                radius_m=area.radius_m,
-            )
-        )
+        features.append(_feature(_polygon(_ring(mission, _circle(area.center, area.radius_m))),
+                                 kind=kind, radius_m=area.radius_m))
     return {"type": "FeatureCollection", "name": mission.name, "features": features}

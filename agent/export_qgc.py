@@ -42,22 +42,16 @@ def _clockwise(latlon: Sequence[Sequence[float]]) -> list[list[float]]:
 
 def _waypoint(seq: int, lat: float, lon: float, alt_rel_m: float) -> dict[str, Any]:
     return {
-        "type": "SimpleItem",
-        "autoContinue": True,
-        "command": MAV_CMD_NAV_WAYPOINT,
-        "doJumpId": seq,
-        "frame": MAV_FRAME_GLOBAL_RELATIVE_ALT,
+        "type": "SimpleItem", "autoContinue": True, "command": MAV_CMD_NAV_WAYPOINT,
+        "doJumpId": seq, "frame": MAV_FRAME_GLOBAL_RELATIVE_ALT,
         "params": [0, 0, 0, None, lat, lon, alt_rel_m],
     }
 
 
 def _change_speed(seq: int, speed_m_s: float) -> dict[str, Any]:
     return {
-        "type": "SimpleItem",
-        "autoContinue": True,
-        "command": MAV_CMD_DO_CHANGE_SPEED,
-        "doJumpId": seq,
-        "frame": MAV_FRAME_MISSION,
+        "type": "SimpleItem", "autoContinue": True, "command": MAV_CMD_DO_CHANGE_SPEED,
+        "doJumpId": seq, "frame": MAV_FRAME_MISSION,
         "params": [SPEED_TYPE_GROUND, speed_m_s, -1, 0, 0, 0, 0],
     }
 
@@ -91,7 +85,8 @@ def qgc_plan(mission: Mission, uav: Mapping[str, Any]) -> dict[str, Any]:
         "geoFence": {
             "version": 2,
             "circles": [],
-            "polygons": [{"inclusion": True, "polygon": _clockwise(fence.tolist()), "version": 1}],
+            "polygons": [{"inclusion": True, "polygon": _clockwise(fence.tolist()),
+                          "version": 1}],
         },
         "rallyPoints": {"version": 2, "points": []},
     }

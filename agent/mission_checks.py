@@ -68,21 +68,16 @@ def inside_polygon(points: NDArray[np.float64], polygon: NDArray[np.float64]) ->
     return result
 
 
-def _segment_point_distance(
-    a: NDArray[np.float64], b: NDArray[np.float64], p: NDArray[np.float64]
-) -> float:
+def _segment_point_distance(a: NDArray[np.float64], b: NDArray[np.float64],
+                            p: NDArray[np.float64]) -> float:
     ab = b - a
     denom = float(ab @ ab)
     t = 0.0 if denom == 0.0 else min(1.0, max(0.0, float((p - a) @ ab) / denom))
     return float(np.linalg.norm(a + t * ab - p))
 
 
-def _segments_cross(
-    p1: NDArray[np.float64],
-    p2: NDArray[np.float64],
-    q1: NDArray[np.float64],
-    q2: NDArray[np.float64],
-) -> bool:
+def _segments_cross(p1: NDArray[np.float64], p2: NDArray[np.float64],
+                    q1: NDArray[np.float64], q2: NDArray[np.float64]) -> bool:
     def orient(a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64]) -> float:
         return float((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))
 
@@ -96,9 +91,8 @@ def _circle_inside_polygon(center: Point2, radius_m: float, polygon: NDArray[np.
     if not inside_polygon(c[None, :], polygon)[0]:
         return False
     nxt = np.roll(polygon, -1, axis=0)
-    return all(
-        _segment_point_distance(a, b, c) >= radius_m for a, b in zip(polygon, nxt, strict=True)
-    )
+    return all(_segment_point_distance(a, b, c) >= radius_m for a, b in zip(polygon, nxt,
+                                                                              strict=True))
 
 
 def travel_direction(spec: MissionSpec) -> NDArray[np.float64]:
@@ -122,9 +116,8 @@ def fleet_size(spec: MissionSpec) -> int:
     return len(spec.fleet) or (spec.agent.min_fleet or 1)
 
 
-def _free_length_along(
-    start: NDArray[np.float64], end: NDArray[np.float64], spec: MissionSpec, samples: int = 2001
-) -> float:
+def _free_length_along(start: NDArray[np.float64], end: NDArray[np.float64], spec: MissionSpec,
+                       samples: int = 2001) -> float:
     """Length [m] of the segment inside the geofence and outside every threat (sampled)."""
     t = np.linspace(0.0, 1.0, samples)[:, None]
     pts = start + t * (end - start)
@@ -134,13 +127,8 @@ def _free_length_along(
     return float(free.mean() * np.linalg.norm(end - start))
 
 
-def _ray_clearance(
-    origin: NDArray[np.float64],
-    direction: NDArray[np.float64],
-    length_m: float,
-    spec: MissionSpec,
-    own: str,
-) -> float:
+def _ray_clearance(origin: NDArray[np.float64], direction: NDArray[np.float64], length_m: float,
+                   spec: MissionSpec, own: str) -> float:
     """How far [m] along the ray stays inside the geofence and clear of other threats."""
     samples = 1001
     s = np.linspace(0.0, length_m, samples)
@@ -174,18 +162,16 @@ def generate_channels(spec: MissionSpec) -> tuple[ChannelSpec, ...]:
             else:
                 name = f"{th.name}-{side}"
             inner = c + normal * th.radius_m
-            length = _ray_clearance(
-                inner, normal, GENERATED_GATE_FACTOR * th.radius_m, spec, th.name
-            )
+            length = _ray_clearance(inner, normal, GENERATED_GATE_FACTOR * th.radius_m, spec,
+                                    th.name)
             if length < spec.safe_distance_m:
                 continue
             outer = inner + normal * length
             gate = ((float(inner[0]), float(inner[1])), (float(outer[0]), float(outer[1])))
             # Built without re-validation: "<threat>-right" may exceed the 64 characters
             # allowed for names typed by the operator, and nothing else here can be invalid.
-            out.append(
-                ChannelSpec.model_construct(name=name, gate=gate, value=th.value, threat=th.name)
-            )
+            out.append(ChannelSpec.model_construct(name=name, gate=gate, value=th.value,
+                                                   threat=th.name))
     return tuple(out)
 
 
@@ -195,13 +181,10 @@ def _duplicates(names: Sequence[str], field: str, what: str) -> list[Problem]:
     key = "id" if field == "fleet" else "name"
     for i, name in enumerate(names):
         if name in first:
-            problems.append(
-                Problem(
-                    (field, i, key),
-                    f"{name!r} is already used by {field}[{first[name]}]; each {what} needs its "
-                    f"own {key}",
-                )
-            )
+            problems.append(Problem(
+                (field, i, key),
+                f"{name!r} is already used by {field}[{first[name]}]; each {what} needs its "
+                f"own {key}"))
         else:
             first[name] = i
     return problems
@@ -216,41 +199,27 @@ def _check_geofence(spec: MissionSpec) -> list[Problem]:
             if i == 0 and j == n - 1:
                 continue
             if _segments_cross(poly[i], poly[(i + 1) % n], poly[j], poly[(j + 1) % n]):
-                problems.append(
-                    Problem(
-                        ("geofence", "polygon", j),
-                        f"edge {j}-{(j + 1) % n} crosses edge {i}-{i + 1}; list the vertices in "
-                        "order around the boundary",
-                    )
-                )
+                problems.append(Problem(
+                    ("geofence", "polygon", j),
+                    f"edge {j}-{(j + 1) % n} crosses edge {i}-{i + 1}; list the vertices in "
+                    "order around the boundary"))
                 return problems
     x, y = poly[:, 0], poly[:, 1]
     area = 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
     if abs(area) < 1.0:
-        problems.append(
-            Problem(
-                ("geofence", "polygon"),
-                f"encloses {abs(area):.3g} m^2; give at least 3 vertices that "
-                "enclose the operating area",
-            )
-        )
+        problems.append(Problem(("geofence", "polygon"),
+                                f"encloses {abs(area):.3g} m^2; give at least 3 vertices that "
+                                "enclose the operating area"))
         return problems
     gf = spec.geofence
     if gf.min_altitude_m >= gf.max_altitude_m:
-        problems.append(
-            Problem(
-                ("geofence", "min_altitude_m"),
-                f"{gf.min_altitude_m:g} must be below max_altitude_m {gf.max_altitude_m:g}",
-            )
-        )
+        problems.append(Problem(("geofence", "min_altitude_m"),
+                                f"{gf.min_altitude_m:g} must be below max_altitude_m "
+                                f"{gf.max_altitude_m:g}"))
     elif not gf.min_altitude_m <= spec.cruise.altitude_m <= gf.max_altitude_m:
-        problems.append(
-            Problem(
-                ("cruise", "altitude_m"),
-                f"{spec.cruise.altitude_m:g} must be within the geofence's "
-                f"altitude band [{gf.min_altitude_m:g}, {gf.max_altitude_m:g}] m",
-            )
-        )
+        problems.append(Problem(("cruise", "altitude_m"),
+                                f"{spec.cruise.altitude_m:g} must be within the geofence's "
+                                f"altitude band [{gf.min_altitude_m:g}, {gf.max_altitude_m:g}] m"))
     return problems
 
 
@@ -262,67 +231,43 @@ def _check_areas(spec: MissionSpec) -> list[Problem]:
         for th in spec.threats:
             gap = math.dist(area.center, th.center) - th.radius_m - area.radius_m
             if gap < 0:
-                problems.append(
-                    Problem(
-                        (field,),
-                        f"circle at {_fmt(area.center)} r {area.radius_m:g} m overlaps "
-                        f"threat {th.name!r} (centre {_fmt(th.center)}, r {th.radius_m:g} m) by "
-                        f"{-gap:.1f} m; move it away or shrink radius_m",
-                    )
-                )
+                problems.append(Problem(
+                    (field,), f"circle at {_fmt(area.center)} r {area.radius_m:g} m overlaps "
+                    f"threat {th.name!r} (centre {_fmt(th.center)}, r {th.radius_m:g} m) by "
+                    f"{-gap:.1f} m; move it away or shrink radius_m"))
         if not _circle_inside_polygon(area.center, area.radius_m, poly):
-            problems.append(
-                Problem(
-                    (field,),
-                    f"circle at {_fmt(area.center)} r {area.radius_m:g} m is not inside "
-                    "geofence.polygon; enlarge the geofence or move the area",
-                )
-            )
+            problems.append(Problem(
+                (field,), f"circle at {_fmt(area.center)} r {area.radius_m:g} m is not inside "
+                "geofence.polygon; enlarge the geofence or move the area"))
     if math.dist(spec.start_area.center, spec.target_area.center) < 1e-6:
-        problems.append(
-            Problem(
-                ("target_area", "center"),
-                "is the start_area's centre; the target must lie elsewhere",
-            )
-        )
+        problems.append(Problem(("target_area", "center"),
+                                "is the start_area's centre; the target must lie elsewhere"))
     return problems
 
 
-def _check_fleet(
-    spec: MissionSpec, slots_of: Callable[[Point2, float, float], tuple[Point2, ...]]
-) -> list[Problem]:
+def _check_fleet(spec: MissionSpec,
+                 slots_of: Callable[[Point2, float, float], tuple[Point2, ...]]) -> list[Problem]:
     problems = _duplicates([u.id for u in spec.fleet], "fleet", "UAV")
     sa = spec.start_area
     d_s = spec.safe_distance_m
     for i, uav in enumerate(spec.fleet):
         off = math.dist(uav.start, sa.center) - sa.radius_m
         if off > 1e-9:
-            problems.append(
-                Problem(
-                    ("fleet", i, "start"),
-                    f"{_fmt(uav.start)} is {off:.1f} m outside start_area "
-                    f"(centre {_fmt(sa.center)}, r {sa.radius_m:g} m)",
-                )
-            )
+            problems.append(Problem(("fleet", i, "start"),
+                                    f"{_fmt(uav.start)} is {off:.1f} m outside start_area "
+                                    f"(centre {_fmt(sa.center)}, r {sa.radius_m:g} m)"))
         for j in range(i):
             gap = math.dist(uav.start, spec.fleet[j].start)
             if gap < d_s:
-                problems.append(
-                    Problem(
-                        ("fleet", i, "start"),
-                        f"{_fmt(uav.start)} is {gap:.1f} m from "
-                        f"{spec.fleet[j].id}'s start; UAVs must start at least "
-                        f"safe_distance_m ({d_s:g} m) apart",
-                    )
-                )
+                problems.append(Problem(("fleet", i, "start"),
+                                        f"{_fmt(uav.start)} is {gap:.1f} m from "
+                                        f"{spec.fleet[j].id}'s start; UAVs must start at least "
+                                        f"safe_distance_m ({d_s:g} m) apart"))
     n = fleet_size(spec)
     if spec.agent.min_fleet is not None and spec.fleet and spec.agent.min_fleet > len(spec.fleet):
-        problems.append(
-            Problem(
-                ("agent", "min_fleet"),
-                f"{spec.agent.min_fleet} must not exceed the fleet's {len(spec.fleet)} UAVs",
-            )
-        )
+        problems.append(Problem(("agent", "min_fleet"),
+                                f"{spec.agent.min_fleet} must not exceed the fleet's "
+                                f"{len(spec.fleet)} UAVs"))
     ta = spec.target_area
     spacing = target_spacing_m(spec)
     try:
@@ -334,24 +279,16 @@ def _check_fleet(
         needed = ta.radius_m
         while len(slots_of(ta.center, needed, spacing)) < n:
             needed += d_s / 4.0
-        problems.append(
-            Problem(
-                ("target_area", "radius_m"),
-                f"{ta.radius_m:g} fits {fits} target slot(s) {spacing:g} m "
-                f"apart ({SLOT_SPACING_FACTOR:g} x safe_distance_m), the fleet "
-                f"needs {n}; make it at least {needed:g} m or lower "
-                "safe_distance_m",
-            )
-        )
+        problems.append(Problem(("target_area", "radius_m"),
+                                f"{ta.radius_m:g} fits {fits} target slot(s) {spacing:g} m "
+                                f"apart ({SLOT_SPACING_FACTOR:g} x safe_distance_m), the fleet "
+                                f"needs {n}; make it at least {needed:g} m or lower "
+                                "safe_distance_m"))
     if spec.cruise.speed_m_s > spec.agent.vehicle_max_speed_m_s:
-        problems.append(
-            Problem(
-                ("cruise", "speed_m_s"),
-                f"{spec.cruise.speed_m_s:g} exceeds the vehicle's top speed "
-                f"(agent.vehicle_max_speed_m_s "
-                f"{spec.agent.vehicle_max_speed_m_s:g}); lower it",
-            )
-        )
+        problems.append(Problem(("cruise", "speed_m_s"),
+                                f"{spec.cruise.speed_m_s:g} exceeds the vehicle's top speed "
+                                f"(agent.vehicle_max_speed_m_s "
+                                f"{spec.agent.vehicle_max_speed_m_s:g}); lower it"))
     return problems
 
 
@@ -369,82 +306,49 @@ def _check_channel(spec: MissionSpec, i: int, ch: ChannelSpec) -> list[Problem]:
     loc: Loc = ("channels", i, "gate")
     a, b = (np.asarray(p, dtype=np.float64) for p in ch.gate)
     if float(np.linalg.norm(b - a)) < 1e-6:
-        return [
-            Problem(
-                loc, f"{_fmt(ch.gate[0])} to itself is a point; a gate needs two different ends"
-            )
-        ]
+        return [Problem(loc, f"{_fmt(ch.gate[0])} to itself is a point; a gate needs two "
+                             "different ends")]
     problems: list[Problem] = []
     for other in spec.threats:
         reach = _segment_point_distance(a, b, np.asarray(other.center, dtype=np.float64))
         if reach < other.radius_m - GATE_TOLERANCE_M:
-            problems.append(
-                Problem(
-                    loc,
-                    f"crosses threat {other.name!r}: it comes {reach:.1f} m "
-                    f"from the centre, radius {other.radius_m:g} m; a gate "
-                    "runs from the threat's edge outward",
-                )
-            )
+            problems.append(Problem(loc, f"crosses threat {other.name!r}: it comes {reach:.1f} m "
+                                         f"from the centre, radius {other.radius_m:g} m; a gate "
+                                         "runs from the threat's edge outward"))
     if problems:
         return problems
     th = _gate_threat(spec, ch)
     if th is None:
-        return [
-            Problem(
-                ("channels", i, "threat"),
-                f"{ch.threat!r} is not a threat of this mission; use one of "
-                f"{', '.join(t.name for t in spec.threats)}",
-            )
-        ]
+        return [Problem(("channels", i, "threat"),
+                        f"{ch.threat!r} is not a threat of this mission; use one of "
+                        f"{', '.join(t.name for t in spec.threats)}")]
     c = np.asarray(th.center, dtype=np.float64)
     inner = min((a, b), key=lambda p: float(np.linalg.norm(p - c)))
     gap = float(np.linalg.norm(inner - c)) - th.radius_m
     if gap > GATE_TOLERANCE_M:
-        return [
-            Problem(
-                loc,
-                f"does not touch threat {th.name!r}: its nearer end "
-                f"{_fmt(inner)} is {gap:.1f} m from the edge; start it on the "
-                f"edge, {th.radius_m:g} m from the centre {_fmt(th.center)}",
-            )
-        ]
+        return [Problem(loc, f"does not touch threat {th.name!r}: its nearer end "
+                             f"{_fmt(inner)} is {gap:.1f} m from the edge; start it on the "
+                             f"edge, {th.radius_m:g} m from the centre {_fmt(th.center)}")]
     radial = (inner - c) / float(np.linalg.norm(inner - c))
     if abs(float(radial @ travel_direction(spec))) > _BESIDE_COS:
-        problems.append(
-            Problem(
-                loc,
-                f"attaches to threat {th.name!r} at {_fmt(inner)}, in "
-                "front of or behind it; put the gate beside the threat, "
-                "across the start->target direction",
-            )
-        )
+        problems.append(Problem(loc, f"attaches to threat {th.name!r} at {_fmt(inner)}, in "
+                                     "front of or behind it; put the gate beside the threat, "
+                                     "across the start->target direction"))
     poly = np.asarray(spec.geofence.polygon, dtype=np.float64)
     if not inside_polygon(inner[None, :], poly)[0]:
-        problems.append(
-            Problem(
-                loc,
-                f"its end at the threat {_fmt(inner)} is outside "
-                "geofence.polygon; no UAV could use this channel",
-            )
-        )
+        problems.append(Problem(loc, f"its end at the threat {_fmt(inner)} is outside "
+                                     "geofence.polygon; no UAV could use this channel"))
     else:
         free = _free_length_along(a, b, spec)
         if free < spec.safe_distance_m:
-            problems.append(
-                Problem(
-                    loc,
-                    f"only {free:.1f} m of it is inside the geofence and "
-                    "clear of threats; a channel needs at least "
-                    f"safe_distance_m ({spec.safe_distance_m:g} m)",
-                )
-            )
+            problems.append(Problem(loc, f"only {free:.1f} m of it is inside the geofence and "
+                                         "clear of threats; a channel needs at least "
+                                         f"safe_distance_m ({spec.safe_distance_m:g} m)"))
     return problems
 
 
-def _boundary_distance(
-    points: NDArray[np.float64], polygon: NDArray[np.float64]
-) -> NDArray[np.float64]:
+def _boundary_distance(points: NDArray[np.float64], polygon: NDArray[np.float64]
+                       ) -> NDArray[np.float64]:
     """Distance [m] from each point (N, 2) to the nearest polygon edge."""
     a = polygon[None, :, :]
     ab = np.roll(polygon, -1, axis=0)[None, :, :] - a
@@ -488,20 +392,16 @@ def _check_passage(spec: MissionSpec, cells: int = 240) -> list[Problem]:
         grown[:, :-1] |= reached[:, 1:]
         grown &= grid
         if np.array_equal(grown, reached):
-            return [
-                Problem(
-                    ("threats",),
-                    "leave no way from start_area to target_area inside "
-                    "geofence.polygon; widen the geofence or move the threats",
-                )
-            ]
+            return [Problem(("threats",),
+                            "leave no way from start_area to target_area inside "
+                            "geofence.polygon; widen the geofence or move the threats")]
         reached = grown
     return []
 
 
-def check_mission(
-    spec: MissionSpec, slots_of: Callable[[Point2, float, float], tuple[Point2, ...]]
-) -> list[Problem]:
+def check_mission(spec: MissionSpec,
+                  slots_of: Callable[[Point2, float, float], tuple[Point2, ...]]
+                  ) -> list[Problem]:
     """Every cross-field problem of a structurally valid mission (empty when it is sound).
 
     ``slots_of(center, radius_m, spacing_m)`` lays out the target slots (planners.fleet).
@@ -517,13 +417,9 @@ def check_mission(
     problems += areas + _check_fleet(spec, slots_of)
     if spec.channels is None:
         if not generate_channels(spec):
-            problems.append(
-                Problem(
-                    ("channels",),
-                    "none can be generated: every side of every threat is "
-                    "blocked by the geofence or another threat; give channels",
-                )
-            )
+            problems.append(Problem(("channels",),
+                                    "none can be generated: every side of every threat is "
+                                    "blocked by the geofence or another threat; give channels"))
     else:
         for i, ch in enumerate(spec.channels):
             problems += _check_channel(spec, i, ch)

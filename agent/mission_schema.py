@@ -85,10 +85,8 @@ class ChannelSpec(_Strict):
     name: ItemName
     gate: Annotated[
         tuple[Vec2, Vec2],
-        Field(
-            description="The gate segment [[east, north], [east, north]] [m]; "
-            "one end on the edge of the threat it passes."
-        ),
+        Field(description="The gate segment [[east, north], [east, north]] [m]; "
+              "one end on the edge of the threat it passes."),
     ]
     value: Annotated[Positive, Field(description="w_j of eq. (1): how much it is worth.")] = 1.0
     threat: Annotated[
@@ -109,11 +107,8 @@ class GeofenceSpec(_Strict):
 
     polygon: Annotated[
         list[Vec2],
-        Field(
-            min_length=3,
-            description="Vertices [[east, north], ...] [m], in order, "
-            "the first not repeated at the end.",
-        ),
+        Field(min_length=3, description="Vertices [[east, north], ...] [m], in order, "
+              "the first not repeated at the end."),
     ]
     max_altitude_m: Annotated[
         Positive, Field(description="Highest allowed altitude above the origin [m].")
@@ -128,10 +123,8 @@ class AllocationSpec(_Strict):
 
     energy_coefficient: Annotated[
         Positive,
-        Field(
-            description="alpha [1/m]: capacity e_ij = min(1, 1/(alpha * d_ij)), d_ij the "
-            "distance to the gate midpoint."
-        ),
+        Field(description="alpha [1/m]: capacity e_ij = min(1, 1/(alpha * d_ij)), d_ij the "
+              "distance to the gate midpoint."),
     ] = 4e-3
     iterations: Annotated[int, Field(ge=1, le=1_000_000, description="MCTS iterations.")] = 1000
     seed: Annotated[int, Field(ge=0, description="Seed shared by every agent of a round.")] = 0
@@ -151,22 +144,14 @@ class PlannerSpec(_Strict):
     polish: Annotated[bool, Field(description="Locally refine the best particle.")] = True
     threat_margin_m: Annotated[
         Finite,
-        Field(
-            ge=0,
-            le=100,
-            description="Plans keep this much beyond each threat's radius, for "
-            "the vehicle's corner cutting and tracking error [m].",
-        ),
+        Field(ge=0, le=100, description="Plans keep this much beyond each threat's radius, for "
+              "the vehicle's corner cutting and tracking error [m]."),
     ] = 5.0
     separation_margin_m: Annotated[
         Finite,
-        Field(
-            ge=0,
-            le=100,
-            description="Plans keep safe_distance_m plus this from every peer, "
-            "for both vehicles' tracking error; the safety gate checks safe_distance_m "
-            "itself [m].",
-        ),
+        Field(ge=0, le=100, description="Plans keep safe_distance_m plus this from every peer, "
+              "for both vehicles' tracking error; the safety gate checks safe_distance_m "
+              "itself [m]."),
     ] = 10.0
 
 
@@ -181,9 +166,8 @@ class AgentSpec(_Strict):
     ] = 5.0
     min_fleet: Annotated[
         int | None,
-        Field(
-            ge=1, description="UAVs needed to launch after launch_wait_s; default the whole fleet."
-        ),
+        Field(ge=1, description="UAVs needed to launch after launch_wait_s; default the "
+              "whole fleet."),
     ] = None
     launch_wait_s: Annotated[
         Finite, Field(ge=0, description="How long to wait for the whole fleet [s].")
@@ -217,12 +201,12 @@ class MissionSpec(_Strict):
     """A swarmplan mission: the world, the fleet, and how to plan and fly it."""
 
     model_config = ConfigDict(
-        extra="forbid",
-        frozen=True,
-        title="swarmplan mission",
+        extra="forbid", frozen=True, title="swarmplan mission",
     )
 
-    mission: Annotated[MissionName, Field(description="Mission name, also the Zenoh namespace.")]
+    mission: Annotated[
+        MissionName, Field(description="Mission name, also the Zenoh namespace.")
+    ]
     origin: OriginSpec
     cruise: CruiseSpec
     safe_distance_m: Annotated[

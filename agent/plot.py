@@ -32,13 +32,9 @@ ClosestApproach = tuple[str, str, float, float]
 
 
 def _trajectories(doc: Mapping[str, Any]) -> dict[str, Trajectory]:
-    return {
-        uav_id: Trajectory(
-            uav_id, u["waypoints_enu"], speed_m_s=u["speed_m_s"], depart_s=u["depart_s"]
-        )
-        for uav_id, u in doc["uavs"].items()
-        if len(u["waypoints_enu"]) >= 2
-    }
+    return {uav_id: Trajectory(uav_id, u["waypoints_enu"], speed_m_s=u["speed_m_s"],
+                               depart_s=u["depart_s"])
+            for uav_id, u in doc["uavs"].items() if len(u["waypoints_enu"]) >= 2}
 
 
 def closest_approach(doc: Mapping[str, Any]) -> ClosestApproach | None:
@@ -52,13 +48,8 @@ def closest_approach(doc: Mapping[str, Any]) -> ClosestApproach | None:
     return best
 
 
-def draw_plan(
-    mission: Mission,
-    doc: Mapping[str, Any],
-    path: Path,
-    tracks: Mapping[str, ArrayLike] | None = None,
-    title: str | None = None,
-) -> None:
+def draw_plan(mission: Mission, doc: Mapping[str, Any], path: Path,
+              tracks: Mapping[str, ArrayLike] | None = None, title: str | None = None) -> None:
     """Draw the plan JSON ``doc`` of ``mission`` into the PNG ``path``.
 
     Args:
@@ -79,46 +70,22 @@ def draw_plan(
         fence = np.asarray((*scene.geofence.polygon, scene.geofence.polygon[0]))
         ax.plot(fence[:, 0], fence[:, 1], color="0.3", ls="--", lw=1.0, label="geofence")
         for k, t in enumerate(scene.threats):
-            ax.add_patch(
-                Circle(
-                    t.center,
-                    t.radius_m,
-                    facecolor="tab:red",
-                    alpha=0.22,
-                    edgecolor="tab:red",
-                    lw=1.5,
-                    label="threat" if k == 0 else None,
-                )
-            )
+            ax.add_patch(Circle(t.center, t.radius_m, facecolor="tab:red", alpha=0.22,
+                                edgecolor="tab:red", lw=1.5,
+                                label="threat" if k == 0 else None))
             ax.annotate(t.name, t.center, ha="center", va="center", color="darkred")
-        for area, name in (
-            (mission.start_area, "start area"),
-            (mission.target_area, "target area"),
-        ):
-            ax.add_patch(
-                Circle(area.center, area.radius_m, fill=False, ls=":", lw=1.0, edgecolor="0.4")
-            )
-            ax.annotate(
-                name,
-                (area.center[0], area.center[1] - area.radius_m),
-                ha="center",
-                va="top",
-                color="0.35",
-                fontsize=8,
-            )
+        for area, name in ((mission.start_area, "start area"),
+                           (mission.target_area, "target area")):
+            ax.add_patch(Circle(area.center, area.radius_m, fill=False, ls=":", lw=1.0,
+                                edgecolor="0.4"))
+            ax.annotate(name, (area.center[0], area.center[1] - area.radius_m), ha="center",
+                        va="top", color="0.35", fontsize=8)
         for ch in scene.channels:
             gate = np.asarray(ch.gate)
             members = [u for u, c in doc["allocation"].items() if c == ch.name]
             who = ", ".join(members) if len(members) <= _LISTED else f"{len(members)} UAVs"
-            ax.plot(
-                gate[:, 0],
-                gate[:, 1],
-                color=colour[ch.name],
-                lw=5,
-                alpha=0.45,
-                solid_capstyle="butt",
-                label=f"channel {ch.name}: {who or 'unused'}",
-            )
+            ax.plot(gate[:, 0], gate[:, 1], color=colour[ch.name], lw=5, alpha=0.45,
+                    solid_capstyle="butt", label=f"channel {ch.name}: {who or 'unused'}")
         for uav_id, u in doc["uavs"].items():
             wp = np.asarray(u["waypoints_enu"], dtype=np.float64)
             if len(wp) < 2:
@@ -129,16 +96,9 @@ def draw_plan(
             ax.plot(*wp[0, :2], marker="o", color=c, ms=6)
             ax.plot(*wp[-1, :2], marker="*", color=c, ms=10)
             if len(doc["uavs"]) <= _LISTED:
-                ax.annotate(
-                    uav_id,
-                    (float(wp[0, 0]), float(wp[0, 1])),
-                    xytext=(-6, 0),
-                    textcoords="offset points",
-                    ha="right",
-                    va="center",
-                    fontsize=8,
-                    color=c,
-                )
+                ax.annotate(uav_id, (float(wp[0, 0]), float(wp[0, 1])), xytext=(-6, 0),
+                            textcoords="offset points", ha="right", va="center", fontsize=8,
+                            color=c)
             if tracks and uav_id in tracks:
                 flown = np.asarray(tracks[uav_id], dtype=np.float64)
                 ax.plot(flown[:, 0], flown[:, 1], color=c, lw=1.8)
@@ -147,23 +107,11 @@ def draw_plan(
             a, b, d_m, t_s = nearest
             trajs = _trajectories(doc)
             pa, pb = trajs[a].position_at(t_s), trajs[b].position_at(t_s)
-            ax.plot(
-                [pa[0], pb[0]],
-                [pa[1], pb[1]],
-                color="k",
-                lw=1.2,
-                marker="x",
-                ms=8,
-                label=f"closest approach {d_m:.1f} m ({a}-{b}, t = {t_s:.1f} s)",
-            )
-            ax.annotate(
-                f"{d_m:.1f} m",
-                ((pa[0] + pb[0]) / 2, (pa[1] + pb[1]) / 2),
-                xytext=(8, 8),
-                textcoords="offset points",
-                fontsize=9,
-                arrowprops={"arrowstyle": "-", "color": "k", "lw": 0.6},
-            )
+            ax.plot([pa[0], pb[0]], [pa[1], pb[1]], color="k", lw=1.2, marker="x", ms=8,
+                    label=f"closest approach {d_m:.1f} m ({a}-{b}, t = {t_s:.1f} s)")
+            ax.annotate(f"{d_m:.1f} m", ((pa[0] + pb[0]) / 2, (pa[1] + pb[1]) / 2),
+                        xytext=(8, 8), textcoords="offset points", fontsize=9,
+                        arrowprops={"arrowstyle": "-", "color": "k", "lw": 0.6})
         ax.plot([], [], "o", color="0.3", label="start")
         ax.plot([], [], "*", color="0.3", ms=10, label="target")
         if tracks:
@@ -174,15 +122,10 @@ def draw_plan(
         ax.set_ylabel("north [m]")
         ax.grid(True, lw=0.4, alpha=0.5)
         sep = doc.get("min_separation_m")
-        sep_text = (
-            f", min separation {sep:.1f} m"
-            if isinstance(sep, int | float) and math.isfinite(sep)
-            else ""
-        )
-        ax.set_title(
-            title
-            or f"{mission.name}: {len(doc['uavs'])} UAVs, d_s {scene.safe_distance_m:g} m{sep_text}"
-        )
+        sep_text = f", min separation {sep:.1f} m" if isinstance(sep, int | float) and \
+            math.isfinite(sep) else ""
+        ax.set_title(title or f"{mission.name}: {len(doc['uavs'])} UAVs, d_s "
+                              f"{scene.safe_distance_m:g} m{sep_text}")
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
         fig.tight_layout()
         fig.savefig(path, format="png", bbox_inches="tight")

@@ -61,11 +61,9 @@ def decide(mission: Mission, announce: EpochAnnounce) -> RoundDecision:
     params = dataclasses.replace(mission.allocation, seed=announce.seed)
     names = {c.name for c in mission.scene.channels}
     pinned = {
-        s.uav: s.channel
-        if s.channel in names
+        s.uav: s.channel if s.channel in names
         else nearest_channel(mission.scene.channels, positions[s.uav])
-        for s in announce.snapshot
-        if s.airborne and math.hypot(*s.velocity_enu[:2]) > 1.0
+        for s in announce.snapshot if s.airborne and math.hypot(*s.velocity_enu[:2]) > 1.0
     }
     if pinned:
         allocation, value = allocate_around(mission.scene.channels, positions, pinned, params)
@@ -124,8 +122,7 @@ def allocate_around(
         found = mcts_allocation(e, w, params.iterations, params.seed)
         choice = np.array(found.choice)
         choice[[i for i, u in enumerate(order) if u in pinned]] = base[
-            [i for i, u in enumerate(order) if u in pinned]
-        ]
+            [i for i, u in enumerate(order) if u in pinned]]
     value = objective(e, w, [int(c) for c in choice])
     return {u: names[int(c)] for u, c in zip(order, choice, strict=True)}, value
 
@@ -156,7 +153,7 @@ def prefer_nearer(
         for j in sorted(range(len(channels)), key=lambda k: (dist[k], k)):
             if dist[j] >= dist[choice[i]]:
                 break
-            trial = [*choice[:i], j, *choice[i + 1 :]]
+            trial = [*choice[:i], j, *choice[i + 1:]]
             value = objective(e, w, trial)
             if value >= best - 1e-12:
                 choice, best = trial, max(best, value)
@@ -221,7 +218,9 @@ def channel_constraint(mission: Mission, channel: Channel, start: Point2) -> Cha
     return channel if along_uav < along_gate else None
 
 
-def own_task(decision: RoundDecision, me: str, start: Point2, depart_s: float) -> UavTask:
+def own_task(
+    decision: RoundDecision, me: str, start: Point2, depart_s: float
+) -> UavTask:
     """This agent's planning problem in the round."""
     return UavTask(me, start, decision.targets[me], depart_s=depart_s)
 

@@ -157,11 +157,8 @@ class Agent:
         a = mission.agent
         self.machine = EpochMachine(
             self.me,
-            EpochParams(
-                debounce_s=a.debounce_s,
-                max_delay_s=max(2 * a.debounce_s, 0.4),
-                base_seed=mission.allocation.seed,
-            ),
+            EpochParams(debounce_s=a.debounce_s, max_delay_s=max(2 * a.debounce_s, 0.4),
+                        base_seed=mission.allocation.seed),
             conflicts=self._conflicts,
         )
         self.status = Status.STARTING
@@ -224,12 +221,8 @@ class Agent:
             return None
         o = self.mission.origin
         e, n, u = pymap3d.geodetic2enu(
-            vs.position.lat,
-            vs.position.lon,
-            vs.position.alt,
-            o.lat,
-            o.lon,
-            o.alt,
+            vs.position.lat, vs.position.lon, vs.position.alt,
+            o.lat, o.lon, o.alt,
         )
         return (float(e), float(n), float(u))
 
@@ -256,9 +249,8 @@ class Agent:
                     )
                     await vehicle.wait_healthy(timeout_s=self.opts.healthy_timeout_s)
                     self.status = Status.WAITING
-                    membership = Membership(
-                        bus, self.mission.name, self.me, self.instance, clock=self._proto_now
-                    )
+                    membership = Membership(bus, self.mission.name, self.me, self.instance,
+                                            clock=self._proto_now)
                     self._membership = membership
                     membership.listen(self._on_membership)
                     async with asyncio.TaskGroup() as tg:
@@ -290,7 +282,8 @@ class Agent:
             await asyncio.sleep(2.0)
             cur = self.machine.current
             epoch = f"epoch {cur.epoch}" if cur is not None else "no epoch"
-            notifier.status(f"{self.me}: {self.status.value}, {epoch}, {len(membership.live)} live")
+            notifier.status(f"{self.me}: {self.status.value}, {epoch}, "
+                            f"{len(membership.live)} live")
 
     # ------------------------------------------------------------------ inputs
 
@@ -339,7 +332,7 @@ class Agent:
             if now - last_check > 2 * period_s + 0.5:
                 baseline = now  # this process was stalled: give the peers time to be heard
             last_check = now
-            silent = self._silent_peers(max(baseline, now - silent_s))
+            silent = self._silent_peers(now - silent_s)
             if not silent or now - last_heal < _HEAL_COOLDOWN_S or now - baseline < silent_s:
                 continue
             last_heal = now
@@ -358,11 +351,8 @@ class Agent:
         live = self._membership.live if self._membership is not None else frozenset()
         dup = self._membership.duplicates if self._membership is not None else frozenset()
         return {
-            u
-            for u in live
-            if u != self.me
-            and u not in dup
-            and u in self.peers
+            u for u in live
+            if u != self.me and u not in dup and u in self.peers
             and self.peers[u].state.status in _READY
         }
 
@@ -433,9 +423,8 @@ class Agent:
             elif isinstance(action, Drop):
                 self.events.emit("dropped", reason=str(action.reason))
 
-    def _publish(
-        self, topic: keys.Topic, msg: State | EpochAnnounce | AllocationDigest | PlanCommit
-    ) -> None:
+    def _publish(self, topic: keys.Topic, msg: State | EpochAnnounce | AllocationDigest
+                 | PlanCommit) -> None:
         if self._bus is not None:
             self._bus.publish(keys.uav_key(self.mission.name, topic, self.me), encode(msg))
 
@@ -457,9 +446,8 @@ class Agent:
         dt = (ahead_s + age) * self.clock.speedup
         predicted = (pos[0] + vel[0] * dt, pos[1] + vel[1] * dt, pos[2])
         flying = self.last_commit.get(uav)
-        return MemberSnapshot(
-            uav, predicted, vel, airborne, flying.channel if flying is not None else ""
-        )
+        return MemberSnapshot(uav, predicted, vel, airborne,
+                              flying.channel if flying is not None else "")
 
     def _announce(self, due: AnnounceDue) -> None:
         snaps: dict[str, MemberSnapshot] = {}
@@ -477,31 +465,20 @@ class Agent:
         decision = decide(self.mission, ann)
         self.decision = decision
         self.digest = decision.digest
-        self.events.emit(
-            "epoch", epoch=ann.epoch, members=list(ann.members), announcer=ann.announcer
-        )
-        self.events.emit(
-            "allocation",
-            epoch=ann.epoch,
-            digest=decision.digest,
-            channel=decision.allocation[self.me],
-            allocation=decision.allocation,
-            objective=decision.objective,
-        )
-        self._publish(
-            keys.Topic.ALLOC,
-            AllocationDigest(
-                ann.epoch, self.me, decision.digest, tuple(sorted(decision.allocation.items()))
-            ),
-        )
+        self.events.emit("epoch", epoch=ann.epoch, members=list(ann.members),
+                         announcer=ann.announcer)
+        self.events.emit("allocation", epoch=ann.epoch, digest=decision.digest,
+                         channel=decision.allocation[self.me],
+                         allocation=decision.allocation, objective=decision.objective)
+        self._publish(keys.Topic.ALLOC, AllocationDigest(
+            ann.epoch, self.me, decision.digest, tuple(sorted(decision.allocation.items()))))
         self._act(self.machine.set_own_digest(decision.digest))
         # Ghosts and old plans move onto the new epoch's plan clock only when used.
         if self._plan_task is not None:
             self._plan_task.cancel()
         self._force_replan = False
         self._plan_task = asyncio.get_running_loop().create_task(
-            self._plan_round(adopt.round, decision), name=f"plan-e{ann.epoch}"
-        )
+            self._plan_round(adopt.round, decision), name=f"plan-e{ann.epoch}")
 
     def _conflicts(self, own: PlanCommit, other: PlanCommit) -> bool:
         d_m, _ = min_separation(commit_trajectory(own), commit_trajectory(other))
@@ -593,9 +570,8 @@ class Agent:
         cruise = self.mission.scene.cruise_altitude_m
         if vs is None or (vs.in_air and vs.relative_altitude_m >= cruise - _ALT_TOLERANCE_M):
             return 0.0
-        climbed = (
-            vs.relative_altitude_m if vs.in_air and math.isfinite(vs.relative_altitude_m) else 0.0
-        )
+        climbed = vs.relative_altitude_m if vs.in_air and math.isfinite(vs.relative_altitude_m) \
+            else 0.0
         return max(0.0, cruise - climbed) / _CLIMB_M_S + (0.0 if vs.in_air else _SPOOL_UP_S)
 
     def _speed_m_s(self) -> float:
@@ -611,27 +587,20 @@ class Agent:
         start, depart_s = self._departure(decision)
         self._force_replan = False
         target = decision.targets[self.me]
-        channel = channel_constraint(
-            self.mission, scene.channel(decision.allocation[self.me]), start
-        )
+        channel = channel_constraint(self.mission, scene.channel(decision.allocation[self.me]),
+                                     start)
         if math.dist(start, target) <= _ARRIVED_M:
             parked = np.array([[*target, scene.cruise_altitude_m]] * 2)
-            self._commit(
-                rnd,
-                decision,
-                Trajectory(self.me, parked, speed_m_s=scene.speed_m_s, depart_s=depart_s),
-                0.0,
-            )
+            self._commit(rnd, decision, Trajectory(self.me, parked, speed_m_s=scene.speed_m_s,
+                                                   depart_s=depart_s), 0.0)
             return
         task = own_task(decision, self.me, start, depart_s)
         others = self._obstacles(rnd, self._check_from(depart_s))
-        seed = uav_seed(rnd.epoch * 1_000_003 + (0 if first else rnd.replans + 1), self.me) % (
-            2**63
-        )
+        seed = uav_seed(rnd.epoch * 1_000_003 + (0 if first else rnd.replans + 1),
+                        self.me) % (2**63)
         t0 = time.perf_counter()
         result = await asyncio.to_thread(
-            plan_own, scene, task, channel, others, self.mission.planner, seed
-        )
+            plan_own, scene, task, channel, others, self.mission.planner, seed)
         plan_time_s = time.perf_counter() - t0
         if result.trajectory is None:
             reasons = "; ".join(f"{v.kind}: {v.detail}" for v in result.violations)
@@ -645,25 +614,18 @@ class Agent:
         if own is not None and any(self._conflicts(own, c) for c in rnd.constraints()):
             self._force_replan = True
 
-    def _commit(
-        self, rnd: PlanningRound, decision: RoundDecision, traj: Trajectory, plan_time_s: float
-    ) -> None:
+    def _commit(self, rnd: PlanningRound, decision: RoundDecision, traj: Trajectory,
+                plan_time_s: float) -> None:
         wps = tuple((float(p[0]), float(p[1]), float(p[2])) for p in traj.waypoints)
         commit = rnd.commit(decision.allocation[self.me], wps, traj.speed_m_s, traj.depart_s)
         self._own = (traj, rnd.epoch)
         self.last_commit[self.me] = commit
         self._publish(keys.Topic.PLAN, commit)
         self.events.emit(
-            "plan",
-            epoch=rnd.epoch,
-            uav=self.me,
-            revision=commit.revision,
-            channel=commit.channel,
-            waypoints_enu=[list(w) for w in wps],
-            speed_m_s=traj.speed_m_s,
-            depart_s=traj.depart_s,
-            target_enu=list(decision.targets[self.me]),
-            plan_time_s=round(plan_time_s, 4),
+            "plan", epoch=rnd.epoch, uav=self.me, revision=commit.revision,
+            channel=commit.channel, waypoints_enu=[list(w) for w in wps],
+            speed_m_s=traj.speed_m_s, depart_s=traj.depart_s,
+            target_enu=list(decision.targets[self.me]), plan_time_s=round(plan_time_s, 4),
         )
 
     async def _upload(self, rnd: PlanningRound) -> bool:
@@ -672,33 +634,25 @@ class Agent:
         if traj.length_m < 1e-6 and self.arrived:
             return True  # parked at the target: nothing to fly
         start = (float(traj.waypoints[0, 0]), float(traj.waypoints[0, 1]))
-        channel = channel_constraint(
-            self.mission, self.mission.scene.channel(rnd.own.channel), start
-        )
+        channel = channel_constraint(self.mission, self.mission.scene.channel(rnd.own.channel),
+                                     start)
         home = vehicle.state.home
-        limits = UploadLimits(
-            max_speed_m_s=self.mission.agent.vehicle_max_speed_m_s,
-            acceptance_radius_m=self.mission.agent.acceptance_radius_m,
-        )
+        limits = UploadLimits(max_speed_m_s=self.mission.agent.vehicle_max_speed_m_s,
+                              acceptance_radius_m=self.mission.agent.acceptance_radius_m)
         obstacles = self._obstacles(rnd, self._check_from(traj.depart_s))
         # The whole trajectory is checked; what is flown leaves out its start, where the
         # vehicle is already (in flight it may be a little past it, and turning back to it
         # would stop the vehicle in front of its followers).
         vs = vehicle.state
         cruising = vs.in_air and vs.relative_altitude_m >= (
-            self.mission.scene.cruise_altitude_m - _ALT_TOLERANCE_M
-        )
+            self.mission.scene.cruise_altitude_m - _ALT_TOLERANCE_M)
         flown = _from_just_ahead(traj, _LEAD_S) if cruising else traj
         findings: list[str] = []
         approved = None
         for candidate in (traj, flown) if flown is not traj else (traj,):
             gate = check_mission(
-                self.mission.scene,
-                candidate,
-                channel if candidate is traj else None,
-                obstacles,
-                self.mission.origin,
-                home_amsl_m=home.alt if home is not None else None,
+                self.mission.scene, candidate, channel if candidate is traj else None, obstacles,
+                self.mission.origin, home_amsl_m=home.alt if home is not None else None,
                 limits=limits,
             )
             findings += [str(f) for f in gate.findings]
@@ -725,14 +679,9 @@ class Agent:
         self.missions_uploaded += 1
         self.arrived = False
         self._set_status(Status.FLYING)
-        self.events.emit(
-            "mission_accepted",
-            epoch=rnd.epoch,
-            uav=self.me,
-            revision=rnd.own.revision,
-            upload_s=round(report.duration_s, 4),
-            missions_uploaded=self.missions_uploaded,
-        )
+        self.events.emit("mission_accepted", epoch=rnd.epoch, uav=self.me,
+                         revision=rnd.own.revision, upload_s=round(report.duration_s, 4),
+                         missions_uploaded=self.missions_uploaded)
         return True
 
     # ------------------------------------------------------------------ lifecycle
@@ -780,20 +729,12 @@ class Agent:
         scene = self.mission.scene
         pos = self._enu(vehicle.state)
         assert pos is not None
-        climb = Trajectory(
-            self.me,
-            np.array([[pos[0], pos[1], scene.cruise_altitude_m]] * 2),
-            speed_m_s=scene.speed_m_s,
-        )
+        climb = Trajectory(self.me, np.array([[pos[0], pos[1], scene.cruise_altitude_m]] * 2),
+                           speed_m_s=scene.speed_m_s)
         home = vehicle.state.home
-        gate = check_mission(
-            scene,
-            climb,
-            None,
-            [commit_trajectory(c) for c in self.ghosts.values()],
-            self.mission.origin,
-            home_amsl_m=home.alt if home else None,
-        )
+        gate = check_mission(scene, climb, None,
+                             [commit_trajectory(c) for c in self.ghosts.values()],
+                             self.mission.origin, home_amsl_m=home.alt if home else None)
         if not gate.passed:
             reason = "; ".join(str(f) for f in gate.findings)
             self.events.emit("mission_rejected", epoch=0, uav=self.me, reason=reason)
@@ -879,17 +820,11 @@ class Agent:
         self._seq += 1
         battery = vs.battery_remaining_percent
         return State(
-            uav=self.me,
-            instance=self.instance,
-            position_enu=pos,
-            geodetic=geo,
+            uav=self.me, instance=self.instance, position_enu=pos, geodetic=geo,
             velocity_enu=self._velocity_enu(vs),
             battery_fraction=0.0 if math.isnan(battery) else min(1.0, max(0.0, battery / 100)),
-            status=self.status,
-            epoch=cur.epoch if cur is not None else 0,
-            digest=self.digest,
-            vehicle_link_up=vs.link_ok,
-            seq=self._seq,
+            status=self.status, epoch=cur.epoch if cur is not None else 0,
+            digest=self.digest, vehicle_link_up=vs.link_ok, seq=self._seq,
             epoch_announcer=cur.announcer if cur is not None else "",
         )
 

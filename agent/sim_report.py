@@ -190,7 +190,6 @@ def write_track_csv(path: str | Path, rows: Iterable[TrackRow]) -> None:
 
 def read_events(path: str | Path) -> list[dict[str, Any]]:
     """An agent's JSON-lines events; lines that are not JSON objects with a t_s are skipped."""
-
     out: list[dict[str, Any]] = []
     p = Path(path)
     if not p.exists():

@@ -758,11 +758,8 @@ class Vehicle:
         finally:
             self._reset_expect = None
         if not force_item0:
-            log.info(
-                "%s: new mission uploaded; its switch was not seen within %.1f s",
-                self.uav_id,
-                verify_s,
-            )
+            log.info("%s: new mission uploaded; its switch was not seen within %.1f s",
+                     self.uav_id, verify_s)
             return report
         log.warning(
             "%s: vehicle did not restart at item 0 within %.1f s (at %d/%d); setting it",
