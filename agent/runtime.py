@@ -505,7 +505,10 @@ class Agent:
             if c is not None:
                 shift = 0.0 if c.epoch == rnd.epoch else self._shift_to_current(c.epoch)
                 out.append(commit_trajectory(c, shift))
-        for uav, c in self.ghosts.items():
+        # Every other UAV with a known plan that is not in this round: the ghosts of lost
+        # members and UAVs that have (re)joined but are not in an epoch yet. Their latest
+        # commit counts: a ghost that is heard again (a partial mesh) flies its newer plan.
+        for uav, c in self.last_commit.items():
             if uav not in rnd.members and uav != self.me:
                 out.append(commit_trajectory(c, self._shift_to_current(c.epoch)))
         return out
@@ -733,7 +736,8 @@ class Agent:
                            speed_m_s=scene.speed_m_s)
         home = vehicle.state.home
         gate = check_mission(scene, climb, None,
-                             [commit_trajectory(c) for c in self.ghosts.values()],
+                             [commit_trajectory(c) for u, c in self.last_commit.items()
+                              if u != self.me],
                              self.mission.origin, home_amsl_m=home.alt if home else None)
         if not gate.passed:
             reason = "; ".join(str(f) for f in gate.findings)
