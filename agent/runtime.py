@@ -35,10 +35,6 @@ Vehicle link loss: the vehicle flies on with its last mission; the agent says so
 (``vehicle_link_up`` false), plans and uploads nothing until the link is back (its position is
 stale and no upload could land), and the peers keep its last commit as its trajectory. Once the
 link returns it plans afresh from where the vehicle really is.
-
-Silent peers: a peer whose States stop for ``_SILENT_LEASES`` leases leaves the epochs and its
-last commit becomes a ghost, even while Zenoh still shows its token (the cut-off side of a
-partition keeps its peers' tokens until the link returns); its next State brings it back.
 """
 
 from __future__ import annotations
@@ -57,7 +53,7 @@ import numpy as np
 import pymap3d
 
 from agent import keys
-from agent.bus import Bus, BusConfig, new_instance_id
+from agent.bus import Bus, BusConfig, BusError, new_instance_id
 from agent.clock import MissionClock
 from agent.config import Mission
 from agent.epoch import (
@@ -131,10 +127,8 @@ _REPLAN_AHEAD_S = 0.3
 _ARRIVED_M = 5.0
 _POSITION_STALE_S = 1.0
 """A position sample older than this says nothing about deviation [s, wall] (PX4 sends 50 Hz)."""
-_SILENT_LEASES = 3.0
-"""A peer whose States stopped for this many leases counts as lost even while its token stays:
-after a partition the cut-off side's Zenoh can keep its peers' tokens until the link returns
-(closing a transport stalled on a dead link waits for it), so the token alone is not enough."""
+_HEAL_COOLDOWN_S = 10.0
+"""Shortest time between two reopenings of the Zenoh session [s, protocol clock]."""
 
 
 @dataclass(frozen=True)
@@ -196,8 +190,8 @@ class Agent:
         self._vehicle: Vehicle | None = None
         self._membership: Membership | None = None
         self._plan_task: asyncio.Task[None] | None = None
-        self._silent: set[str] = set()
-        """Peers with a live token but no State for ``_SILENT_LEASES`` leases."""
+        self._joined_s: dict[str, float] = {}
+        """When each peer's token last appeared [s, protocol clock]."""
 
     # ------------------------------------------------------------------ clocks
 
@@ -276,6 +270,7 @@ class Agent:
                         tg.create_task(self._publish_state(bus), name="state")
                         tg.create_task(self._lifecycle(vehicle), name="lifecycle")
                         tg.create_task(self._tick(), name="tick")
+                        tg.create_task(self._heal(bus, membership), name="heal")
                 finally:
                     notifier.stopping(f"{self.me}: stopping")
                     self.status = Status.STOPPING
@@ -303,6 +298,8 @@ class Agent:
     def _on_membership(self, event: MembershipEvent) -> None:
         kind = {"join": "member_joined", "loss": "member_lost", "duplicate": "duplicate_id"}
         self.events.emit(kind[event.kind], uav=event.uav)
+        if event.kind == "join":
+            self._joined_s[event.uav] = self._proto_now()
         if event.kind == "loss" and event.uav in self.last_commit:
             self.ghosts[event.uav] = self.last_commit[event.uav]
         elif event.kind == "join":
@@ -311,13 +308,59 @@ class Agent:
             self.peers.pop(event.uav, None)
         self._feed_live()
 
+    def _silent_peers(self, since_s: float) -> list[str]:
+        """Peers with a live token but no State since ``since_s`` (or since they joined)."""
+        live = self._membership.live if self._membership is not None else frozenset()
+        silent = []
+        for uav in live - {self.me}:
+            peer = self.peers.get(uav)
+            heard_s = max(peer.received_s if peer is not None else -math.inf,
+                          self._joined_s.get(uav, -math.inf))
+            if heard_s < since_s:
+                silent.append(uav)
+        return sorted(silent)
+
+    async def _heal(self, bus: Bus, membership: Membership) -> None:
+        """Reopen the Zenoh session when a peer's token is live but its State stopped coming.
+
+        A token without traffic is a transport that Zenoh left half-open (seen after a peer was
+        frozen for longer than the lease, see :meth:`agent.bus.Bus.reopen`): that peer and
+        this agent cannot hear each other, and neither would notice. A live agent publishes
+        State at ``state_rate_hz``; silence for ``3 lease + 5 periods`` is not load. The check
+        restarts its clock after this process itself stalled (SIGSTOP), since then every
+        peer looks silent until its next State arrives.
+        """
+        a = self.mission.agent
+        silent_s = 3 * a.lease_s + 5 / a.state_rate_hz
+        period_s = 0.5
+        last_check = baseline = last_heal = self._proto_now()
+        while True:
+            await asyncio.sleep(period_s)
+            now = self._proto_now()
+            if now - last_check > 2 * period_s + 0.5:
+                baseline = now  # this process was stalled: give the peers time to be heard
+            last_check = now
+            silent = self._silent_peers(now - silent_s)
+            if not silent or now - last_heal < _HEAL_COOLDOWN_S or now - baseline < silent_s:
+                continue
+            last_heal = now
+            log.warning("%s: no State from %s for %.1f s although live: reopening Zenoh",
+                        self.me, ", ".join(silent), silent_s)
+            self.events.emit("bus_reopened", silent=silent)
+            try:
+                await bus.reopen()
+                await membership.resync()
+            except BusError as exc:
+                log.error("%s: %s", self.me, exc)
+            baseline = self._proto_now()
+
     def _participants(self) -> set[str]:
         """Live UAVs at cruise altitude: the members of the next epoch."""
         live = self._membership.live if self._membership is not None else frozenset()
         dup = self._membership.duplicates if self._membership is not None else frozenset()
         return {
             u for u in live
-            if u != self.me and u not in dup and u not in self._silent and u in self.peers
+            if u != self.me and u not in dup and u in self.peers
             and self.peers[u].state.status in _READY
         }
 
@@ -349,10 +392,6 @@ class Agent:
                 if msg.instance != self.instance:
                     self.events.emit("duplicate_id", uav=msg.uav)
                 return
-            if msg.uav in self._silent:  # heard again: back as a member, no longer a ghost
-                self._silent.discard(msg.uav)
-                self.ghosts.pop(msg.uav, None)
-                self.events.emit("member_heard", uav=msg.uav)
             was_ready = msg.uav in self._participants()
             before = self.peers.get(msg.uav)
             if before is not None and before.state.vehicle_link_up != msg.vehicle_link_up:
@@ -487,7 +526,10 @@ class Agent:
             if c is not None:
                 shift = 0.0 if c.epoch == rnd.epoch else self._shift_to_current(c.epoch)
                 out.append(commit_trajectory(c, shift))
-        for uav, c in self.ghosts.items():
+        # Every other UAV with a known plan that is not in this round: the ghosts of lost
+        # members and UAVs that have (re)joined but are not in an epoch yet. Their latest
+        # commit counts: a ghost that is heard again (a partial mesh) flies its newer plan.
+        for uav, c in self.last_commit.items():
             if uav not in rnd.members and uav != self.me:
                 out.append(commit_trajectory(c, self._shift_to_current(c.epoch)))
         return out
@@ -740,7 +782,8 @@ class Agent:
                            speed_m_s=scene.speed_m_s)
         home = vehicle.state.home
         gate = check_mission(scene, climb, None,
-                             [commit_trajectory(c) for c in self.ghosts.values()],
+                             [commit_trajectory(c) for u, c in self.last_commit.items()
+                              if u != self.me],
                              self.mission.origin, home_amsl_m=home.alt if home else None)
         if not gate.passed:
             reason = "; ".join(str(f) for f in gate.findings)
@@ -844,24 +887,8 @@ class Agent:
     async def _tick(self) -> None:
         while True:
             await asyncio.sleep(_POLL_S)
-            self._check_silent()
             if self.status in _READY:
                 self._act(self.machine.poll(self._proto_now()))
-
-    def _check_silent(self) -> None:
-        """Peers silent for ``_SILENT_LEASES`` leases leave the epochs; their plans stay ghosts."""
-        limit_s = _SILENT_LEASES * self.mission.agent.lease_s
-        now = self._proto_now()
-        silent = {u for u, p in self.peers.items()
-                  if u not in self._silent and now - p.received_s > limit_s}
-        for uav in sorted(silent):
-            self._silent.add(uav)
-            if uav in self.last_commit:
-                self.ghosts[uav] = self.last_commit[uav]
-            log.warning("%s: no State from %s for %.1f s: treated as lost", self.me, uav, limit_s)
-            self.events.emit("member_silent", uav=uav)
-        if silent:
-            self._feed_live()
 
 
 def _from_just_ahead(traj: Trajectory, lead_s: float) -> Trajectory:

@@ -10,16 +10,13 @@ messages were dropped and counted, ...), so that a fault that silently missed ca
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
-from collections.abc import Sequence
-from pathlib import Path
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import pytest
 
 from agent.sim_hostile import EXPECTED_DROPS
+from tests.flights import Flight, FlightResult, Flights, module_flights
 from tests.test_sim_e2e import ROOT, assert_safe_and_arrived
 
 DATA = ROOT / "tests" / "data"
@@ -33,19 +30,31 @@ pytestmark = [
 
 Event = dict[str, Any]
 
+FLIGHTS = {
+    "test_two_lost_at_once_then_the_announcer_mid_round_and_a_refused_upload": Flight(
+        DATA / "faults-4uav.yaml",
+        ("--reject-upload", "uav2@3", "--kill-agent", "uav4@4", "--kill-uav", "uav3@4",
+         "--kill-agent", "uav1@4.2"),
+    ),
+    "test_upload_timeout_vehicle_link_loss_and_hostile_messages": Flight(
+        DATA / "faults-3uav.yaml",
+        ("--timeout-upload", "uav2@3", "--kill-agent", "uav1@4", "--link-down", "uav3@6",
+         "--hostile", "uav1@8", "--link-up", "uav3@10"),
+    ),
+}
 
-def run_sim(
-    tmp_path: Path, mission: str, speedup: float, *faults: str
-) -> tuple[int, dict[str, Any], str]:
-    report = tmp_path / "report.json"
-    argv = [
-        sys.executable, "-m", "agent", "sim", str(DATA / mission),
-        "--speedup", f"{speedup:g}", "--duration", "90", "--quiet", "--report", str(report),
-        "--logs", str(tmp_path / "logs"), *faults,
-    ]  # fmt: skip
-    proc = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=240)
-    assert report.exists(), proc.stdout + proc.stderr
-    return proc.returncode, json.loads(report.read_text()), proc.stdout + proc.stderr
+
+@pytest.fixture(scope="module")
+def flights(
+    request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
+) -> Iterator[Flights]:
+    yield from module_flights(request, tmp_path_factory.mktemp("fault-flights"), FLIGHTS)
+
+
+@pytest.fixture
+def flight(flights: Flights, request: pytest.FixtureRequest) -> FlightResult:
+    """This test's flight (flown in the background with the module's other one)."""
+    return flights.take(request.node.originalname)
 
 
 def of(rep: dict[str, Any], observer: str, *kinds: str) -> list[Event]:
@@ -61,16 +70,12 @@ def after(events: Sequence[Event], t_s: float) -> list[Event]:
 
 
 def test_two_lost_at_once_then_the_announcer_mid_round_and_a_refused_upload(
-    tmp_path: Path,
+    flight: FlightResult,
 ) -> None:
     """uav4 (agent only) and uav3 (whole UAV) vanish together; uav1, the announcer, is killed
     0.2 s later while the round that answers them is being debounced and announced; uav2's
     vehicle refuses its next upload. uav2 flies on alone around two ghosts."""
-    code, rep, out = run_sim(
-        tmp_path, "faults-4uav.yaml", 5,
-        "--reject-upload", "uav2@3", "--kill-agent", "uav4@4", "--kill-uav", "uav3@4",
-        "--kill-agent", "uav1@4.2",
-    )  # fmt: skip
+    code, rep, out = flight.code, flight.report, flight.output
     assert code == 0, out
     assert_safe_and_arrived(rep, out)
     assert [u for u, e in rep["uavs"].items() if e["agent"] == "running"] == ["uav2"]
@@ -92,17 +97,12 @@ def test_two_lost_at_once_then_the_announcer_mid_round_and_a_refused_upload(
           f"{rep['summary']['min_separation_uavs']}, {rep['summary']['wall_s']} s wall")
 
 
-def test_upload_timeout_vehicle_link_loss_and_hostile_messages(tmp_path: Path) -> None:
+def test_upload_timeout_vehicle_link_loss_and_hostile_messages(flight: FlightResult) -> None:
     """uav2's vehicle leaves its next upload unanswered (at the replan after uav1's agent is
     killed); uav3's vehicle link goes silent for 4 s mid-flight and comes back; meanwhile a
     rogue Zenoh session speaks stale, forged and malformed messages on uav1's keys."""
-    code, rep, out = run_sim(
-        tmp_path, "faults-3uav.yaml", 5,
-        "--timeout-upload", "uav2@3", "--kill-agent", "uav1@4", "--link-down", "uav3@6",
-        "--hostile", "uav1@8", "--link-up", "uav3@10",
-    )  # fmt: skip
-    assert code == 0, out
-    check_upload_timeout_link_loss_hostile(rep, out)
+    assert flight.code == 0, flight.output
+    check_upload_timeout_link_loss_hostile(flight.report, flight.output)
 
 
 def check_upload_timeout_link_loss_hostile(rep: dict[str, Any], out: str) -> None:
