@@ -242,6 +242,8 @@ class Bus:
         """Items dropped by the bus itself (oversize, queue full)."""
         self.reopened = 0
         """How often :meth:`reopen` replaced the session."""
+        self.unpublished = 0
+        """Puts lost because the session was closed (being reopened)."""
 
     @classmethod
     @asynccontextmanager
@@ -337,8 +339,17 @@ class Bus:
     # --------------------------------------------------------------- API
 
     def publish(self, key: str, payload: bytes) -> None:
-        """Put ``payload`` on ``key`` (non-blocking; Zenoh queues it)."""
-        self._session.put(key, payload)
+        """Put ``payload`` on ``key`` (non-blocking; Zenoh queues it).
+
+        While :meth:`reopen` replaces the session (opening can take seconds when the peers are
+        unreachable, e.g. on the cut-off side of a partition) the old one is closed: such a put
+        is lost and counted in ``unpublished``, never raised (it killed the agent).
+        """
+        try:
+            self._session.put(key, payload)
+        except zenoh.ZError as exc:
+            self.unpublished += 1
+            log.debug("put on %s lost: %s", key, exc)
 
     def subscribe(
         self, *keyexprs: str, remote_only: bool = False

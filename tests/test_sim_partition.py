@@ -48,8 +48,8 @@ ZENOH_PORT = 7447
 MAVLINK_PORT = 14540
 CUT_AT_S = 7.0
 """Wall seconds after every agent reported its go: uav3's link goes down."""
-HEAL_AT_S = 12.0
-"""... and comes back (5 s wall: 25 s of flight at x5, many leases)."""
+HEAL_AT_S = 14.0
+"""... and comes back (7 s wall, 35 s of flight at x5: agents reopen Zenoh after 4 s silent)."""
 DURATION_S = 70.0
 
 pytestmark = [
@@ -230,20 +230,22 @@ def test_partition_each_side_flies_safely_and_the_swarm_merges_again(
     assert s["threat_samples"] == 0, (s["problems"], logs)
     assert all(report["uavs"][u]["reached_target"] for u in uavs), (report["uavs"], logs)
 
-    # The partition happened: each side lost the other and flew on in a round of its own.
-    # (The cut-off side's Zenoh keeps the others' tokens until the link is back, so its agent
-    # notices them silent instead. On the healthy side, Zenoh stalls all forwarding for about
-    # 10 s when it closes the dead link at lease expiry, eclipse-zenoh/zenoh#2718: uav1 and
-    # uav2 may then fall silent to each other too, and each flies alone around the others'
-    # ghosts. Safety above holds either way.)
+    # The partition happened: the connected side lost uav3 (its Zenoh lease) and flew on in a
+    # round without it; the cut-off side noticed its peers' silence (its Zenoh keeps their
+    # tokens until the link is back, so the agent reopens its session, agent.runtime._heal).
+    # On the connected side Zenoh may stall all forwarding for ~10 s when it closes the dead
+    # link at lease expiry (eclipse-zenoh/zenoh#2718): uav1 and uav2 can fall silent to each
+    # other as well. Safety above holds either way.
     by = {u: [e for e in events if e.get("observer") == u] for u in uavs}
-    gone = ("member_lost", "member_silent")
-    for u in uavs:
-        others = {cut_off} if u in rest else set(rest)
-        lost = {e["uav"] for e in by[u] if e["kind"] in gone and cut_t_s <= e["t_s"] <= heal_t_s}
-        assert others <= lost, (u, lost, logs)
-        alone = [e for e in _epochs(by[u]) if cut_t_s <= e["t_s"] <= heal_t_s]
-        assert alone and all(not others & set(e["members"]) for e in alone), (u, alone, logs)
+    during = [e for e in events if cut_t_s <= e["t_s"] <= heal_t_s]
+    for u in rest:
+        assert any(e["kind"] == "member_lost" and e["uav"] == cut_off and e["observer"] == u
+                   for e in during), (u, logs)
+        assert any(e["kind"] == "epoch" and cut_off not in e["members"] and e["observer"] == u
+                   for e in during) or any(e["kind"] == "bus_reopened" and e["observer"] == u
+                                           for e in during), (u, logs)
+    assert any(e["observer"] == cut_off and (e["kind"] == "bus_reopened" or (
+        e["kind"] == "member_lost" and e["uav"] in rest)) for e in during), logs
 
     # ... and merged again: every agent's last round is one and the same, with all members,
     # and every round's digests agree (a round is (epoch, announcer): both sides of a
@@ -256,9 +258,9 @@ def test_partition_each_side_flies_safely_and_the_swarm_merges_again(
     assert not split, (split, logs)
     last = (finals[uavs[0]]["epoch"], finals[uavs[0]]["announcer"])
     assert sorted(rounds[last]) == uavs, rounds[last]
-    silent = sorted({(e["observer"], e["uav"]) for e in events if e["kind"] == "member_silent"})
+    reopened = sorted({e["observer"] for e in during if e["kind"] == "bus_reopened"})
     print(f"partition: cut t={cut_t_s:.1f} s, healed t={heal_t_s:.1f} s, merged in round "
           f"{last} at t={max(f['t_s'] for f in finals.values()):.1f} s; min separation "
-          f"{s['min_separation_m']:.1f} m ({s['min_separation_uavs']}); silent (observer, uav) "
-          f"{silent}; {wall_s:.1f} s wall")
+          f"{s['min_separation_m']:.1f} m ({s['min_separation_uavs']}); Zenoh reopened by "
+          f"{reopened}; {wall_s:.1f} s wall")
 
