@@ -723,6 +723,10 @@ class Agent:
         except VehicleError as exc:
             log.warning("%s: upload failed: %s", self.me, exc)
             self.events.emit("mission_rejected", epoch=rnd.epoch, uav=self.me, reason=str(exc))
+            # The vehicle flew its old mission meanwhile (a timed-out upload lasts seconds):
+            # the plan's start is behind it now. Plan afresh from where it is, so that the
+            # retry neither turns back nor cuts across to the stale plan (16.9 m seen).
+            self._force_replan = True
             await asyncio.sleep(0.2)
             return False
         self.missions_uploaded += 1

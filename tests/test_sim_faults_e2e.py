@@ -134,15 +134,16 @@ def check_upload_timeout_link_loss_hostile(rep: dict[str, Any], out: str) -> Non
     assert rep["uavs"]["uav3"]["reached_target"]
 
     # The hostile burst: every kind dropped and counted by both live agents; it started no
-    # round and changed no plan (a plan after it only follows the agent's own deviation).
+    # round and changed no plan.
     t_hostile = fault_t(rep, "hostile", "uav1")
     for uav in ("uav2", "uav3"):
         reasons = {e["reason"] for e in after(of(rep, uav, "dropped"), t_hostile)}
         assert set(EXPECTED_DROPS) <= reasons, (uav, reasons)
         assert not after(of(rep, uav, "epoch", "allocation"), t_hostile), uav
         plans = after(of(rep, uav, "plan"), t_hostile)
-        deviations = after(of(rep, uav, "deviation"), t_hostile)
+        # every replan has a cause of its own: a deviation, a failed upload, the link back
+        own_causes = after(of(rep, uav, "deviation", "mission_rejected"), t_hostile)
         link_back = [t for t, up in link if up] if uav == "uav3" else []
-        assert len(plans) <= len(deviations) + len(link_back), (uav, plans, deviations)
+        assert len(plans) <= len(own_causes) + len(link_back), (uav, plans, own_causes)
     print(f"flight 2: min separation {rep['summary']['min_separation_m']} m "
           f"{rep['summary']['min_separation_uavs']}, {rep['summary']['wall_s']} s wall")
