@@ -31,7 +31,8 @@ import numpy as np
 
 from agent import keys
 from agent.keys import Topic
-from planners.scene import Trajectory
+from planners.geometry import polygon_outside_distance
+from planners.scene import Geofence, Trajectory
 
 __all__ = [
     "MAX_MESSAGE_BYTES",
@@ -119,7 +120,17 @@ class Limits:
     """Largest |up| [m]."""
     max_speed_m_s: float = 40.0
     """Fastest physically possible ground speed (trajectory, velocity) [m/s]."""
+    plan_max_speed_m_s: float | None = None
+    """The mission's vehicle top speed [m/s]: a PlanCommit faster than this cannot be flown
+    (None: only ``max_speed_m_s``). States keep the looser bound: gusts and overshoot."""
+    geofence: Geofence | None = None
+    """The mission's geofence: a PlanCommit with a waypoint outside it by more than
+    ``geofence_margin_m`` (horizontally or in altitude) is impossible for a swarm member."""
+    geofence_margin_m: float = 50.0
+    """Slack for a plan starting where a UAV drifted to, near the fence [m]."""
     max_epoch: int = 2**40
+    """Largest epoch number; epochs from the past or far above the receiver's are judged in
+    ``agent.epoch`` (``stale_epoch``, ``future_epoch``), which knows the receiver's state."""
     max_start_in_s: float = 60.0
     max_depart_s: float = 3600.0
     max_revision: int = 1_000_000
@@ -548,11 +559,14 @@ def _decode_plan(f: _Fields, lim: Limits) -> PlanCommit:
         for i, w in enumerate(raw_wps)
     )
     speed = f.float_("speed_m_s", 0.0, math.inf)
-    if not 0.0 < speed <= lim.max_speed_m_s:
+    top_m_s = min(lim.max_speed_m_s, lim.plan_max_speed_m_s or math.inf)
+    if not 0.0 < speed <= top_m_s:
         raise _Invalid(
             RejectReason.IMPOSSIBLE_TRAJECTORY,
-            f"plan.speed_m_s={speed} not in (0, {lim.max_speed_m_s}]",
+            f"plan.speed_m_s={speed} not in (0, {top_m_s}]",
         )
+    if lim.geofence is not None:
+        _check_inside(wps, lim.geofence, lim.geofence_margin_m)
     return PlanCommit(
         epoch=f.int_("epoch", 1, lim.max_epoch),
         uav=f.id_("uav"),
@@ -563,6 +577,21 @@ def _decode_plan(f: _Fields, lim: Limits) -> PlanCommit:
         speed_m_s=speed,
         depart_s=f.float_("depart_s", -lim.max_depart_s, lim.max_depart_s),
     )
+
+
+def _check_inside(wps: tuple[Vec3, ...], fence: Geofence, margin_m: float) -> None:
+    """IMPOSSIBLE_TRAJECTORY when a waypoint lies outside ``fence`` by more than ``margin_m``."""
+    pts = np.array(wps)
+    if len(fence.polygon) >= 3:
+        outside_m = float(polygon_outside_distance(pts[:, :2], np.array(fence.polygon)).max())
+        if outside_m > margin_m:
+            raise _Invalid(RejectReason.IMPOSSIBLE_TRAJECTORY,
+                           f"plan.waypoints_enu: {outside_m:.0f} m outside the geofence")
+    low, high = float(pts[:, 2].min()), float(pts[:, 2].max())
+    if low < fence.min_altitude_m - margin_m or high > fence.max_altitude_m + margin_m:
+        raise _Invalid(RejectReason.IMPOSSIBLE_TRAJECTORY,
+                       f"plan.waypoints_enu: altitude {low:.0f}..{high:.0f} m outside the "
+                       f"geofence's {fence.min_altitude_m:.0f}..{fence.max_altitude_m:.0f} m")
 
 
 def _sender(msg: Message) -> str | None:

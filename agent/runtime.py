@@ -70,6 +70,7 @@ from agent.messages import (
     Decoder,
     EpochAnnounce,
     Go,
+    Limits,
     MemberSnapshot,
     PlanCommit,
     State,
@@ -151,8 +152,10 @@ class Agent:
         self.clock = options.clock
         self.events = EventLog(options.events_path, self.me, self.clock)
         self.instance = new_instance_id()
-        self.decoder = Decoder(mission.name)
         a = mission.agent
+        # Defence in depth: a commit the mission's vehicles could not fly never reaches a plan.
+        self.decoder = Decoder(mission.name, Limits(plan_max_speed_m_s=a.vehicle_max_speed_m_s,
+                                                    geofence=mission.scene.geofence))
         self.machine = EpochMachine(
             self.me,
             EpochParams(debounce_s=a.debounce_s, max_delay_s=max(2 * a.debounce_s, 0.4),
@@ -285,7 +288,10 @@ class Agent:
     def _on_membership(self, event: MembershipEvent) -> None:
         kind = {"join": "member_joined", "loss": "member_lost", "duplicate": "duplicate_id"}
         self.events.emit(kind[event.kind], uav=event.uav)
-        if event.kind == "loss" and event.uav in self.last_commit:
+        if event.kind == "duplicate":
+            log.error("%s: two agents claim UAV id %s: it takes no part in planning until one "
+                      "leaves", self.me, event.uav)
+        if event.kind in ("loss", "duplicate") and event.uav in self.last_commit:
             self.ghosts[event.uav] = self.last_commit[event.uav]
         elif event.kind == "join":
             self.ghosts.pop(event.uav, None)
@@ -303,6 +309,11 @@ class Agent:
             and self.peers[u].state.status in _READY
         }
 
+    def _duplicated(self, uav: str) -> bool:
+        """Two agents claim ``uav`` (two liveliness tokens): nobody plans with it, and if it
+        is this UAV's id, this agent neither announces, adopts, launches nor uploads."""
+        return self._membership is not None and uav in self._membership.duplicates
+
     def _feed_live(self) -> None:
         if self.status not in _READY:
             return
@@ -313,7 +324,9 @@ class Agent:
         async for key, payload in sub:
             msg = self.decoder.decode(key, payload)
             if msg is None:
-                self.events.emit("dropped", reason="invalid")
+                rejected = self.decoder.last_rejection
+                self.events.emit("dropped", reason="invalid",
+                                 why=str(rejected.reason) if rejected is not None else "")
                 continue
             self._on_message(msg)
 
@@ -340,11 +353,19 @@ class Agent:
             if msg.uav == self.me:
                 return
             self.last_commit[msg.uav] = msg
+            if self._duplicated(msg.uav):
+                self.ghosts[msg.uav] = msg  # an obstacle, never a member's commit
+                self.events.emit("dropped", reason="duplicate_id", uav=msg.uav)
+                return
             if self.status in _READY:
                 self._act(self.machine.notify_commit(msg, now))
                 self._round_changed.set()
             return
         if self.status not in _READY:
+            return
+        sender = msg.announcer if isinstance(msg, EpochAnnounce) else getattr(msg, "uav", "")
+        if self._duplicated(sender) or self._duplicated(self.me):
+            self.events.emit("dropped", reason="duplicate_id", uav=sender)
             return
         if isinstance(msg, EpochAnnounce):
             if msg.announcer != self.me:
@@ -357,7 +378,8 @@ class Agent:
     def _act(self, actions: Sequence[Action]) -> None:
         for action in actions:
             if isinstance(action, AnnounceDue):
-                self._announce(action)
+                if not self._duplicated(self.me):
+                    self._announce(action)
             elif isinstance(action, Adopt):
                 self._adopt(action)
             elif isinstance(action, Republish):
@@ -580,6 +602,11 @@ class Agent:
         assert vehicle is not None and traj is not None and rnd.own is not None
         if traj.length_m < 1e-6 and self.arrived:
             return True  # parked at the target: nothing to fly
+        if self._duplicated(self.me) or any(self._duplicated(u) for u in rnd.members):
+            self.events.emit("mission_rejected", epoch=rnd.epoch, uav=self.me,
+                             reason="duplicate uav id: planned with an agent claiming it")
+            await asyncio.sleep(_REFUSED_RETRY_S)
+            return False
         start = (float(traj.waypoints[0, 0]), float(traj.waypoints[0, 1]))
         channel = channel_constraint(self.mission, self.mission.scene.channel(rnd.own.channel),
                                      start)
@@ -637,6 +664,8 @@ class Agent:
         live = self._membership.live if self._membership is not None else frozenset()
         fleet = {u.id for u in self.mission.fleet}
         a = self.mission.agent
+        if self._duplicated(self.me):
+            return False  # another agent claims this UAV's id: stay on the ground
         if self.go_received or (fleet and fleet <= live):
             return True
         if self._swarm_flying():
