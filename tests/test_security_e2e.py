@@ -1,0 +1,235 @@
+"""Two full agents fly on mutual TLS with access control while rogues try to speak for uav1.
+
+One flight (paper 2-UAV scene, sped up): ``swarmplan run`` processes with simulated vehicles,
+each agent on the Zenoh config ``swarmplan certs --zenoh-acl`` writes. Once the swarm is in
+its first epoch, three rogues publish forged traffic for a while:
+
+* without a certificate, and with a certificate from another CA (CN uav1): TLS refuses them,
+  they never get a link;
+* with uav2's valid certificate: it is in the mesh, but everything it puts under uav1's keys
+  (State, EpochAnnounce with a newer epoch and swapped positions, PlanCommit) and its uav1
+  liveliness token are dropped by the agents' access control; what it puts under its own keys
+  in uav1's name, or with an impossible trajectory, is dropped and counted by the decoder.
+
+Asserted on the agents' event logs and the vehicles' ground truth: the swarm stays in the one
+epoch the real uav1 announced, with equal digests, sees no duplicate id, both UAVs reach their
+targets, and the rogues' data never changed any plan.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import csv
+import json
+import math
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from contextlib import AsyncExitStack
+from pathlib import Path
+from typing import Any
+
+import pymap3d
+import pytest
+
+from agent import keys
+from agent.acl import write_tls_acl_config
+from agent.bus import Bus, BusConfig
+from agent.certs import create_pki
+from agent.config import Mission, load_mission
+from agent.keys import Topic
+from agent.messages import EpochAnnounce, MemberSnapshot, PlanCommit, State, Status, encode
+from tests.tls_fleet import TlsFleet, free_port, tls_endpoint
+
+ROOT = Path(__file__).resolve().parents[1]
+MISSION_PATH = ROOT / "mission_configs" / "paper-2uav.yaml"
+SPEEDUP = 15.0
+ROGUE_EPOCH = 7
+"""Forged epochs: newer than the real one (1) and well within max_epoch_jump: adopted if heard."""
+
+pytestmark = [pytest.mark.slow]
+
+Event = dict[str, Any]
+
+
+def free_udp_port() -> int:
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port: int = s.getsockname()[1]
+        return port
+
+
+def events(path: Path) -> list[Event]:
+    if not path.exists():
+        return []
+    out = []
+    for line in path.read_text().splitlines():
+        with contextlib.suppress(json.JSONDecodeError):  # a line being written
+            out.append(json.loads(line))
+    return out
+
+
+@contextlib.contextmanager
+def processes() -> Iterator[list[subprocess.Popen[bytes]]]:
+    procs: list[subprocess.Popen[bytes]] = []
+    try:
+        yield procs
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(timeout=5)
+
+
+def launch(procs: list[subprocess.Popen[bytes]], mission: Mission, fleet: TlsFleet,
+           tmp: Path, clock_epoch: float) -> dict[str, int]:
+    """A vehicle and an agent per UAV; returns each agent's TLS port."""
+    ports = {u.id: free_port() for u in mission.fleet}
+    o = mission.origin
+    for sysid, uav in enumerate(mission.fleet, start=1):
+        udp = free_udp_port()
+        lat, lon, alt = pymap3d.enu2geodetic(uav.start[0], uav.start[1], 0.0, o.lat, o.lon, o.alt)
+        log = (tmp / f"vehicle-{uav.id}.log").open("wb")
+        procs.append(subprocess.Popen([
+            sys.executable, "-m", "sitl.vehicle", "--port", str(udp), "--sysid", str(sysid),
+            "--home", f"{float(lat):.8f},{float(lon):.8f},{float(alt):.2f}",
+            "--speedup", str(SPEEDUP), "--clock-epoch", f"{clock_epoch:.6f}", "--uav", uav.id,
+            "--track", str(tmp / f"track-{uav.id}.csv")], cwd=ROOT, stdout=log, stderr=log))
+        argv = [sys.executable, "-m", "agent", "run", "--mission", str(MISSION_PATH),
+                "--id", uav.id, "--vehicle", f"udpin://127.0.0.1:{udp}",
+                "--zenoh", str(fleet.config_path(uav.id)),
+                "--listen", tls_endpoint(ports[uav.id]),
+                "--events", str(tmp / f"events-{uav.id}.jsonl"),
+                "--clock-epoch", f"{clock_epoch:.6f}", "--speedup", str(SPEEDUP)]
+        for other in mission.fleet:
+            if other.id != uav.id:
+                argv += ["--connect", tls_endpoint(ports[other.id])]
+        log = (tmp / f"agent-{uav.id}.log").open("wb")
+        procs.append(subprocess.Popen(argv, cwd=ROOT, stdout=log, stderr=log))
+    return ports
+
+
+def forged_as_uav1(mission: Mission, seq: int) -> dict[Topic, bytes]:
+    """What a rogue says in uav1's name: each would change the swarm's plans if believed."""
+    members = ("uav1", "uav2")
+    swapped = {"uav1": (0.0, -20.0, 30.0), "uav2": (0.0, 20.0, 30.0)}
+    announce = EpochAnnounce(
+        ROGUE_EPOCH, "uav1", members,
+        tuple(MemberSnapshot(u, swapped[u], airborne=True) for u in members), 99, 0.5)
+    commit = PlanCommit(ROGUE_EPOCH, "uav1", 0, 0, "bottom",
+                        ((0.0, 20.0, 30.0), (700.0, -300.0, 30.0), (1400.0, -20.0, 30.0)),
+                        10.0, 0.0)
+    state = State("uav1", "rogue0000000000", (700.0, -300.0, 30.0), None, (0.0, 0.0, 0.0), 1.0,
+                  Status.FLYING, ROGUE_EPOCH, "ab" * 32, True, seq, "uav1")
+    return {Topic.EPOCH: encode(announce), Topic.PLAN: encode(commit), Topic.STATE: encode(state)}
+
+
+def no_cert_config(tmp: Path, fleet: TlsFleet) -> Path:
+    """TLS that trusts the swarm CA but presents no certificate of its own."""
+    path = tmp / "zenoh-nocert.json5"
+    path.write_text(json.dumps({"mode": "peer", "scouting": {"multicast": {"enabled": False}},
+                                "transport": {"link": {"tls": {
+                                    "root_ca_certificate": str(fleet.root / "ca.pem")}}}}))
+    return path
+
+
+async def rogues(mission: Mission, fleet: TlsFleet, tmp: Path, ports: dict[str, int],
+                 duration_s: float) -> dict[str, int]:
+    """Run the three rogues for ``duration_s``; each one's number of Zenoh peers."""
+    other = tmp / "other-ca"
+    create_pki(other, ["uav1"], days=2)  # a certificate for "uav1", from the wrong CA
+    write_tls_acl_config(other / "zenoh.json5", ["uav1", "uav2"],
+                         credentials_dir=str(other / "uav1"))
+    targets = tuple(ports.values())
+    configs = {
+        "no-cert": BusConfig(listen=(f"tcp/127.0.0.1:{free_port()}",),  # no key to listen TLS
+                             connect=tuple(tls_endpoint(p) for p in targets),
+                             config_file=no_cert_config(tmp, fleet)),
+        "other-ca": BusConfig(listen=(tls_endpoint(free_port()),),
+                              connect=tuple(tls_endpoint(p) for p in targets),
+                              config_file=other / "zenoh.json5"),
+        "uav2-cert": fleet.bus("uav2", free_port(), connect=targets),
+    }
+    name = mission.name
+    async with AsyncExitStack() as stack:
+        buses = {k: await stack.enter_async_context(Bus.open(c)) for k, c in configs.items()}
+        for bus in buses.values():
+            bus.declare_token(keys.alive(name, "uav1", "rogue0000000000"))
+        end = time.monotonic() + duration_s
+        seq = 0
+        while time.monotonic() < end:
+            seq += 1
+            forged = forged_as_uav1(mission, seq)
+            for bus in buses.values():
+                for topic, payload in forged.items():
+                    bus.publish(keys.uav_key(name, topic, "uav1"), payload)
+            # Under uav2's own key, which its certificate may use: uav1's words (the decoder's
+            # sender check), and a commit no vehicle of the mission could fly.
+            rogue = buses["uav2-cert"]
+            rogue.publish(keys.uav_key(name, Topic.PLAN, "uav2"), forged[Topic.PLAN])
+            fast = PlanCommit(1, "uav2", 1000 + seq, 1, "bottom",
+                              ((0.0, -20.0, 30.0), (1400.0, -20.0, 30.0)), 30.0, 0.0)
+            rogue.publish(keys.uav_key(name, Topic.PLAN, "uav2"), encode(fast))
+            await asyncio.sleep(0.1)
+        return {k: len(b.peers()) for k, b in buses.items()}
+
+
+def final_position(track: Path, mission: Mission) -> tuple[float, float]:
+    with track.open() as f:
+        rows = list(csv.DictReader(f))
+    o = mission.origin
+    e, n, _ = pymap3d.geodetic2enu(float(rows[-1]["lat"]), float(rows[-1]["lon"]), o.alt,
+                                   o.lat, o.lon, o.alt)
+    return float(e), float(n)
+
+
+async def wait_for(predicate: Any, timeout_s: float, what: str, tmp: Path) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            logs = "\n".join(p.read_text()[-1500:] for p in sorted(tmp.glob("agent-*.log")))
+            pytest.fail(f"{what} not within {timeout_s} s\n{logs}")
+        await asyncio.sleep(0.1)
+
+
+async def test_rogues_change_no_plan_of_a_tls_swarm(tmp_path: Path) -> None:
+    mission = load_mission(MISSION_PATH)
+    fleet = TlsFleet.create(tmp_path / "pki", [u.id for u in mission.fleet])
+    logs = {u.id: tmp_path / f"events-{u.id}.jsonl" for u in mission.fleet}
+
+    def kinds(kind: str) -> dict[str, list[Event]]:
+        return {u: [e for e in events(p) if e["kind"] == kind] for u, p in logs.items()}
+
+    with processes() as procs:
+        ports = launch(procs, mission, fleet, tmp_path, time.time())
+        await wait_for(lambda: all(kinds("plan").values()), 60, "first plans", tmp_path)
+        peers = await rogues(mission, fleet, tmp_path, ports, duration_s=3.0)
+        await wait_for(lambda: all(kinds("target_reached").values()), 90, "targets", tmp_path)
+
+    assert peers["no-cert"] == 0 and peers["other-ca"] == 0, peers  # TLS refused them
+    assert peers["uav2-cert"] == 2, peers  # certified: in the mesh, limited by the ACL
+    epochs = kinds("epoch")
+    for uav, evs in epochs.items():
+        assert [(e["epoch"], e["announcer"], e["members"]) for e in evs] == [
+            (1, "uav1", ["uav1", "uav2"])], (uav, evs)
+    digests = {e["digest"] for evs in kinds("allocation").values() for e in evs}
+    assert len(digests) == 1
+    assert not any(kinds("duplicate_id").values())  # the forged uav1 token never arrived
+    for uav, evs in kinds("plan").items():
+        assert {e["epoch"] for e in evs} == {1}, uav
+        assert all(e["uav"] == uav for e in evs)
+    why = {u: {e.get("why") for e in evs} for u, evs in kinds("dropped").items()}
+    for uav in logs:
+        assert {"sender_mismatch", "impossible_trajectory"} <= why[uav], why
+    targets = {u: evs[-1]["target_enu"] for u, evs in kinds("plan").items()}
+    for uav, target in targets.items():
+        assert math.dist(final_position(tmp_path / f"track-{uav}.csv", mission), target) < 6.0
