@@ -11,6 +11,7 @@ and the fix, e.g. ``threats[1].radius_m: -5 must be greater than 0 (line 14)``.
 from __future__ import annotations
 
 import difflib
+import re
 import types
 import typing
 from collections.abc import Mapping, Sequence
@@ -169,8 +170,19 @@ def _construct_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode) -> dict[
 _StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
 
 
+def _unreadable(text: str, source: str, exc: yaml.reader.ReaderError) -> MissionError:
+    """A character YAML does not allow (the reader checks the whole text up front)."""
+    pos = max(0, min(int(exc.position), len(text)))
+    line, column = text.count("\n", 0, pos) + 1, pos - (text.rfind("\n", 0, pos) + 1) + 1
+    return MissionError([f"{source}:{line}:{column}: YAML syntax error: character "
+                         f"#x{int(exc.character):04x} is not allowed in YAML; remove it"])
+
+
 def _parse_yaml(text: str, source: str) -> tuple[Any, yaml.Node | None]:
-    loader = _StrictLoader(text)
+    try:
+        loader = _StrictLoader(text)
+    except yaml.reader.ReaderError as exc:
+        raise _unreadable(text, source, exc) from None
     try:
         node = loader.get_single_node()
         data = loader.construct_document(node) if node is not None else None
@@ -181,6 +193,8 @@ def _parse_yaml(text: str, source: str) -> tuple[Any, yaml.Node | None]:
         if "'\\t'" in what:
             what += " (indent with spaces, not tabs)"
         raise MissionError([f"{where}: YAML syntax error: {what}"]) from None
+    except yaml.reader.ReaderError as exc:
+        raise _unreadable(text, source, exc) from None
     except yaml.YAMLError as exc:
         raise MissionError([f"{source}: YAML error: {exc}"]) from None
     finally:
@@ -213,10 +227,19 @@ def _line_of(node: yaml.Node | None, loc: Sequence[str | int]) -> int | None:
 # ---------------------------------------------------------------- error messages
 
 
+_PLAIN_KEY_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_\-]*")
+
+
 def _path(loc: Sequence[str | int]) -> str:
+    """``threats[1].radius_m``; a key that is not a plain name is quoted: ``origin[' ']``."""
     out = ""
     for part in loc:
-        out += f"[{part}]" if isinstance(part, int) else (("." if out else "") + str(part))
+        if isinstance(part, int):
+            out += f"[{part}]"
+        elif _PLAIN_KEY_RE.fullmatch(str(part)):
+            out += ("." if out else "") + str(part)
+        else:
+            out += f"[{str(part)!r}]"
     return out or "(mission)"
 
 

@@ -19,14 +19,10 @@ targets, and the rogues' data never changed any plan.
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import csv
 import json
 import math
-import subprocess
-import sys
 import time
-from collections.abc import Iterator
 from contextlib import AsyncExitStack
 from pathlib import Path
 from typing import Any
@@ -40,8 +36,8 @@ from agent.bus import Bus, BusConfig
 from agent.certs import create_pki
 from agent.config import Mission, load_mission
 from agent.keys import Topic
-from agent.messages import EpochAnnounce, MemberSnapshot, PlanCommit, State, Status, encode
-from tests.tls_fleet import TlsFleet, free_port, tls_endpoint
+from agent.messages import EpochAnnounce, Go, MemberSnapshot, PlanCommit, State, Status, encode
+from tests.tls_fleet import TlsFleet, events, free_port, processes, start_uav, tls_endpoint
 
 ROOT = Path(__file__).resolve().parents[1]
 MISSION_PATH = ROOT / "mission_configs" / "paper-2uav.yaml"
@@ -52,70 +48,6 @@ ROGUE_EPOCH = 7
 pytestmark = [pytest.mark.slow]
 
 Event = dict[str, Any]
-
-
-def free_udp_port() -> int:
-    import socket
-
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        port: int = s.getsockname()[1]
-        return port
-
-
-def events(path: Path) -> list[Event]:
-    if not path.exists():
-        return []
-    out = []
-    for line in path.read_text().splitlines():
-        with contextlib.suppress(json.JSONDecodeError):  # a line being written
-            out.append(json.loads(line))
-    return out
-
-
-@contextlib.contextmanager
-def processes() -> Iterator[list[subprocess.Popen[bytes]]]:
-    procs: list[subprocess.Popen[bytes]] = []
-    try:
-        yield procs
-    finally:
-        for p in procs:
-            if p.poll() is None:
-                p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(timeout=5)
-
-
-def launch(procs: list[subprocess.Popen[bytes]], mission: Mission, fleet: TlsFleet,
-           tmp: Path, clock_epoch: float) -> dict[str, int]:
-    """A vehicle and an agent per UAV; returns each agent's TLS port."""
-    ports = {u.id: free_port() for u in mission.fleet}
-    o = mission.origin
-    for sysid, uav in enumerate(mission.fleet, start=1):
-        udp = free_udp_port()
-        lat, lon, alt = pymap3d.enu2geodetic(uav.start[0], uav.start[1], 0.0, o.lat, o.lon, o.alt)
-        log = (tmp / f"vehicle-{uav.id}.log").open("wb")
-        procs.append(subprocess.Popen([
-            sys.executable, "-m", "sitl.vehicle", "--port", str(udp), "--sysid", str(sysid),
-            "--home", f"{float(lat):.8f},{float(lon):.8f},{float(alt):.2f}",
-            "--speedup", str(SPEEDUP), "--clock-epoch", f"{clock_epoch:.6f}", "--uav", uav.id,
-            "--track", str(tmp / f"track-{uav.id}.csv")], cwd=ROOT, stdout=log, stderr=log))
-        argv = [sys.executable, "-m", "agent", "run", "--mission", str(MISSION_PATH),
-                "--id", uav.id, "--vehicle", f"udpin://127.0.0.1:{udp}",
-                "--zenoh", str(fleet.config_path(uav.id)),
-                "--listen", tls_endpoint(ports[uav.id]),
-                "--events", str(tmp / f"events-{uav.id}.jsonl"),
-                "--clock-epoch", f"{clock_epoch:.6f}", "--speedup", str(SPEEDUP)]
-        for other in mission.fleet:
-            if other.id != uav.id:
-                argv += ["--connect", tls_endpoint(ports[other.id])]
-        log = (tmp / f"agent-{uav.id}.log").open("wb")
-        procs.append(subprocess.Popen(argv, cwd=ROOT, stdout=log, stderr=log))
-    return ports
 
 
 def forged_as_uav1(mission: Mission, seq: int) -> dict[Topic, bytes]:
@@ -210,7 +142,13 @@ async def test_rogues_change_no_plan_of_a_tls_swarm(tmp_path: Path) -> None:
         return {u: [e for e in events(p) if e["kind"] == kind] for u, p in logs.items()}
 
     with processes() as procs:
-        ports = launch(procs, mission, fleet, tmp_path, time.time())
+        ports = {u.id: free_port() for u in mission.fleet}
+        clock_epoch = time.time()
+        for sysid, uav in enumerate(mission.fleet, start=1):
+            peers = [tls_endpoint(ports[o.id]) for o in mission.fleet if o.id != uav.id]
+            procs += start_uav(mission, MISSION_PATH, uav.id, sysid, tmp_path, clock_epoch,
+                               SPEEDUP, listen=tls_endpoint(ports[uav.id]), connect=peers,
+                               zenoh=fleet.config_path(uav.id))
         await wait_for(lambda: all(kinds("plan").values()), 60, "first plans", tmp_path)
         peers = await rogues(mission, fleet, tmp_path, ports, duration_s=3.0)
         await wait_for(lambda: all(kinds("target_reached").values()), 90, "targets", tmp_path)
@@ -233,3 +171,46 @@ async def test_rogues_change_no_plan_of_a_tls_swarm(tmp_path: Path) -> None:
     targets = {u: evs[-1]["target_enu"] for u, evs in kinds("plan").items()}
     for uav, target in targets.items():
         assert math.dist(final_position(tmp_path / f"track-{uav}.csv", mission), target) < 6.0
+
+
+async def test_two_agents_claiming_one_id_neither_flies_until_one_leaves(tmp_path: Path) -> None:
+    """Two ``--id uav1`` agents (one a misconfigured UAV): after the operator's go both report
+    the duplicate and neither takes off or uploads; when one leaves, the other launches and
+    plans in epochs whose members never include a duplicated id."""
+    mission = load_mission(MISSION_PATH)
+    names = ("uav1-a", "uav1-b")
+    ports = {n: free_port() for n in names}
+    logs = {n: tmp_path / f"events-{n}.jsonl" for n in names}
+
+    def kinds(kind: str) -> dict[str, list[Event]]:
+        return {n: [e for e in events(p) if e["kind"] == kind] for n, p in logs.items()}
+
+    with processes() as procs:
+        clock_epoch = time.time()
+        for sysid, name in enumerate(names, start=1):
+            others = [f"tcp/127.0.0.1:{ports[o]}" for o in names if o != name]
+            procs += start_uav(mission, MISSION_PATH, "uav1", sysid, tmp_path, clock_epoch,
+                               SPEEDUP, listen=f"tcp/127.0.0.1:{ports[name]}", connect=others,
+                               name=name)
+        await wait_for(lambda: all(kinds("duplicate_id").values()), 60, "duplicates", tmp_path)
+        go = BusConfig(listen=(f"tcp/127.0.0.1:{free_port()}",),
+                       connect=tuple(f"tcp/127.0.0.1:{p}" for p in ports.values()))
+        async with Bus.open(go) as bus:
+            await wait_for(lambda: len(bus.peers()) == 2, 10, "go links", tmp_path)
+            for _ in range(8):
+                bus.publish(keys.go(mission.name), encode(Go(mission.name)))
+                await asyncio.sleep(0.25)
+        await wait_for(lambda: all(kinds("go_received").values()), 10, "go received", tmp_path)
+        await asyncio.sleep(3.0)  # 45 mission seconds: enough to launch and climb
+        for kind in ("go", "epoch", "plan", "mission_accepted"):
+            assert not any(kinds(kind).values()), (kind, kinds(kind))
+        procs[3].terminate()  # uav1-b's agent leaves: its token goes
+        procs[3].wait(timeout=10)
+        await wait_for(lambda: kinds("mission_accepted")["uav1-a"], 60, "uav1-a flying",
+                       tmp_path)
+    epochs = kinds("epoch")["uav1-a"]
+    assert epochs and all(e["members"] == ["uav1"] for e in epochs), epochs
+    assert not kinds("go")["uav1-b"] and not kinds("mission_accepted")["uav1-b"]
+    with (tmp_path / "track-uav1-b.csv").open() as f:
+        alts = [float(r["alt_m"]) for r in csv.DictReader(f)]
+    assert alts and max(alts) - min(alts) < 0.5  # never left the ground
