@@ -342,6 +342,8 @@ class Agent:
                 if msg.instance != self.instance:
                     self.events.emit("duplicate_id", uav=msg.uav)
                 return
+            if self._duplicated(msg.uav):
+                return  # whose State is it? Neither is planned with (nor raises epochs)
             was_ready = msg.uav in self._participants()
             self.peers[msg.uav] = _Peer(msg, now)
             if self.status in _READY:
@@ -807,8 +809,9 @@ class Agent:
     async def _tick(self) -> None:
         while True:
             await asyncio.sleep(_POLL_S)
-            if self.status in _READY:
-                self._act(self.machine.poll(self._proto_now()))
+            # The live set is fed on every tick, not only on events: a duplicated id that
+            # resolves (one of two tokens goes) changes the participants without an event.
+            self._feed_live()
 
 
 def _from_just_ahead(traj: Trajectory, lead_s: float) -> Trajectory:

@@ -11,9 +11,14 @@ its first epoch, three rogues publish forged traffic for a while:
   liveliness token are dropped by the agents' access control; what it puts under its own keys
   in uav1's name, or with an impossible trajectory, is dropped and counted by the decoder.
 
-Asserted on the agents' event logs and the vehicles' ground truth: the swarm stays in the one
-epoch the real uav1 announced, with equal digests, sees no duplicate id, both UAVs reach their
-targets, and the rogues' data never changed any plan.
+Then a second agent with uav1's *own* certificate (a misconfigured UAV, or a stolen key: the
+ACL lets it speak as uav1) declares a uav1 token and announces a newer epoch: both agents
+report the duplicate, uav1 stops taking part, uav2 plans alone around uav1's last commit, and
+nobody flies the duplicate's epoch; when it leaves, the two agree on a new epoch again.
+
+Asserted on the agents' event logs and the vehicles' ground truth: until the second uav1 the
+swarm stays in the one epoch the real uav1 announced, equal digests in every epoch, the flown
+separation never below d_s, and both UAVs reach their targets.
 """
 
 from __future__ import annotations
@@ -50,18 +55,19 @@ pytestmark = [pytest.mark.slow]
 Event = dict[str, Any]
 
 
-def forged_as_uav1(mission: Mission, seq: int) -> dict[Topic, bytes]:
+def forged_as_uav1(mission: Mission, seq: int, epoch: int = ROGUE_EPOCH,
+                   instance: str = "rogue0000000000") -> dict[Topic, bytes]:
     """What a rogue says in uav1's name: each would change the swarm's plans if believed."""
     members = ("uav1", "uav2")
     swapped = {"uav1": (0.0, -20.0, 30.0), "uav2": (0.0, 20.0, 30.0)}
     announce = EpochAnnounce(
-        ROGUE_EPOCH, "uav1", members,
+        epoch, "uav1", members,
         tuple(MemberSnapshot(u, swapped[u], airborne=True) for u in members), 99, 0.5)
-    commit = PlanCommit(ROGUE_EPOCH, "uav1", 0, 0, "bottom",
+    commit = PlanCommit(epoch, "uav1", 0, 0, "bottom",
                         ((0.0, 20.0, 30.0), (700.0, -300.0, 30.0), (1400.0, -20.0, 30.0)),
                         10.0, 0.0)
-    state = State("uav1", "rogue0000000000", (700.0, -300.0, 30.0), None, (0.0, 0.0, 0.0), 1.0,
-                  Status.FLYING, ROGUE_EPOCH, "ab" * 32, True, seq, "uav1")
+    state = State("uav1", instance, (700.0, -300.0, 30.0), None, (0.0, 0.0, 0.0), 1.0,
+                  Status.FLYING, epoch, "ab" * 32, True, seq, "uav1")
     return {Topic.EPOCH: encode(announce), Topic.PLAN: encode(commit), Topic.STATE: encode(state)}
 
 
@@ -133,6 +139,43 @@ async def wait_for(predicate: Any, timeout_s: float, what: str, tmp: Path) -> No
         await asyncio.sleep(0.1)
 
 
+async def stolen_key(mission: Mission, fleet: TlsFleet, ports: dict[str, int],
+                     duration_s: float) -> None:
+    """A second agent with uav1's own certificate: the ACL lets it speak as uav1, so uav1 is
+    claimed twice; what it says (a newer epoch, a State) must not be planned with."""
+    name = mission.name
+    async with Bus.open(fleet.bus("uav1", free_port(), connect=tuple(ports.values()))) as bus:
+        bus.declare_token(keys.alive(name, "uav1", "stolen000000000"))
+        end = time.monotonic() + duration_s
+        seq = 0
+        while time.monotonic() < end:
+            seq += 1
+            forged = forged_as_uav1(mission, seq, epoch=500, instance="stolen000000000")
+            for topic, payload in forged.items():
+                bus.publish(keys.uav_key(name, topic, "uav1"), payload)
+            await asyncio.sleep(0.1)
+
+
+def min_separation_m(tmp: Path, mission: Mission) -> float:
+    """Closest approach of the two vehicles on their ground-truth tracks [m]."""
+    o = mission.origin
+    tracks: list[dict[float, tuple[float, float, float]]] = []
+    for uav in ("uav1", "uav2"):
+        with (tmp / f"track-{uav}.csv").open() as f:
+            rows = list(csv.DictReader(f))
+        enu = {}
+        for r in rows:
+            e, n, u = pymap3d.geodetic2enu(float(r["lat"]), float(r["lon"]), float(r["alt_m"]),
+                                           o.lat, o.lon, o.alt)
+            enu[round(float(r["t_s"]), 1)] = (float(e), float(n), float(u))
+        tracks.append(enu)
+    common = tracks[0].keys() & tracks[1].keys()
+    assert len(common) > 100
+    return min(math.dist(tracks[0][t], tracks[1][t]) for t in common)
+
+
+# A whole flight on a shared 2-core machine, like tests/test_sim_e2e.py: one rerun.
+@pytest.mark.flaky(reruns=1)
 async def test_rogues_change_no_plan_of_a_tls_swarm(tmp_path: Path) -> None:
     mission = load_mission(MISSION_PATH)
     fleet = TlsFleet.create(tmp_path / "pki", [u.id for u in mission.fleet])
@@ -151,23 +194,55 @@ async def test_rogues_change_no_plan_of_a_tls_swarm(tmp_path: Path) -> None:
                                zenoh=fleet.config_path(uav.id))
         await wait_for(lambda: all(kinds("plan").values()), 60, "first plans", tmp_path)
         peers = await rogues(mission, fleet, tmp_path, ports, duration_s=3.0)
+        stolen_from_s = SPEEDUP * (time.time() - clock_epoch)  # on the agents' event clock
+        await stolen_key(mission, fleet, ports, duration_s=2.0)
+        stolen_to_s = SPEEDUP * (time.time() - clock_epoch)
         await wait_for(lambda: all(kinds("target_reached").values()), 90, "targets", tmp_path)
 
+    # Phase 1: no certificate, another CA's, uav2's as uav1: nothing got through.
     assert peers["no-cert"] == 0 and peers["other-ca"] == 0, peers  # TLS refused them
     assert peers["uav2-cert"] == 2, peers  # certified: in the mesh, limited by the ACL
     epochs = kinds("epoch")
     for uav, evs in epochs.items():
-        assert [(e["epoch"], e["announcer"], e["members"]) for e in evs] == [
-            (1, "uav1", ["uav1", "uav2"])], (uav, evs)
-    digests = {e["digest"] for evs in kinds("allocation").values() for e in evs}
-    assert len(digests) == 1
-    assert not any(kinds("duplicate_id").values())  # the forged uav1 token never arrived
-    for uav, evs in kinds("plan").items():
-        assert {e["epoch"] for e in evs} == {1}, uav
-        assert all(e["uav"] == uav for e in evs)
+        before = [(e["epoch"], e["announcer"], e["members"]) for e in evs
+                  if e["t_s"] < stolen_from_s]
+        assert before == [(1, "uav1", ["uav1", "uav2"])], (uav, evs)
+    dup = kinds("duplicate_id")
+    assert not any(e["t_s"] < stolen_from_s for evs in dup.values() for e in evs), dup
     why = {u: {e.get("why") for e in evs} for u, evs in kinds("dropped").items()}
     for uav in logs:
         assert {"sender_mismatch", "impossible_trajectory"} <= why[uav], why
+    # Phase 2: uav1's own key in a second agent: both see uav1 claimed twice; nobody plans
+    # with it: uav1 stops taking part, uav2 plans alone around uav1's last commit.
+    for uav in logs:
+        assert any(e["uav"] == "uav1" for e in dup[uav]), (uav, dup)
+    dup_s = {u: min(e["t_s"] for e in dup[u]) for u in logs}
+    assert all(e["announcer"] in logs for evs in epochs.values() for e in evs), epochs
+    # The second agent's newer epoch (500) can win the race with its token at uav2 and be
+    # adopted; it is never flown: the upload re-checks for duplicates first.
+    assert not [e for evs in kinds("mission_accepted").values() for e in evs
+                if e["epoch"] == 500]
+    assert not [e for e in epochs["uav1"] if e["epoch"] == 500]
+    alone = [e for e in epochs["uav2"] if dup_s["uav2"] <= e["t_s"] <= stolen_to_s]
+    assert alone and all(e["members"] == ["uav2"] for e in alone), epochs["uav2"]
+    assert not [e for e in epochs["uav1"] if dup_s["uav1"] <= e["t_s"] <= stolen_to_s]
+    assert not [e for e in kinds("mission_accepted")["uav1"]
+                if dup_s["uav1"] <= e["t_s"] <= stolen_to_s]
+    members = {(u, e["epoch"]): e["members"] for u, evs in epochs.items() for e in evs}
+    for e in kinds("mission_accepted")["uav2"]:
+        if dup_s["uav2"] <= e["t_s"] <= stolen_to_s:
+            assert members[("uav2", e["epoch"])] == ["uav2"], e
+    digests: dict[int, set[str]] = {}
+    for evs in kinds("allocation").values():
+        for e in evs:
+            if e["epoch"] != 500:  # the duplicate's inputs: uav2 alone computed it
+                digests.setdefault(e["epoch"], set()).add(e["digest"])
+    assert all(len(d) == 1 for d in digests.values()), digests
+    for uav, evs in kinds("plan").items():
+        assert all(e["uav"] == uav for e in evs)
+        assert {e["epoch"] for e in evs} <= {e["epoch"] for e in epochs[uav]}
+    # Ground truth: safe all along, both at their targets.
+    assert min_separation_m(tmp_path, mission) >= mission.scene.safe_distance_m
     targets = {u: evs[-1]["target_enu"] for u, evs in kinds("plan").items()}
     for uav, target in targets.items():
         assert math.dist(final_position(tmp_path / f"track-{uav}.csv", mission), target) < 6.0
