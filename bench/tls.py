@@ -169,7 +169,8 @@ def _row(name: str, xs: dict[str, list[float]]) -> str:
     med = {m: statistics.median(xs[m]) for m in MODES}
     cells = "".join(f" {med[m] * 1e3:9.2f}" for m in MODES)
     ratios = "".join(f" {med[m] / med['tcp']:8.2f}" for m in MODES[1:])
-    return f"{name:<44}{cells}{ratios} {max(xs['acl']) * 1e3:9.2f}"
+    worst = "/".join(f"{max(xs[m]) * 1e3:.0f}" for m in MODES)
+    return f"{name:<44}{cells}{ratios} {worst:>14}"
 
 
 async def _main(runs: int, agents: int) -> None:
@@ -188,7 +189,7 @@ async def _main(runs: int, agents: int) -> None:
     print(f"TLS cost on loopback: plain TCP, mutual TLS, mutual TLS + access control; {agents} "
           "agents in one process")
     print(f"{'medians [ms]; ratio to tcp':<44} {'tcp':>9} {'mtls':>9} {'mtls+acl':>9} "
-          f"{'mtls/tcp':>8} {'acl/tcp':>8} {'max acl':>9}")
+          f"{'mtls/tcp':>8} {'acl/tcp':>8} {'max (3 modes)':>14}")
     print(_row(f"discovery: open -> peer token (n={runs})", disc))
     print(_row(f"round: announce -> all digests+commits (n={len(rounds['tcp'])})", rounds))
 
