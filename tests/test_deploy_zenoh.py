@@ -167,10 +167,14 @@ def test_shipped_configs_are_valid_zenoh_configs() -> None:
     assert set(confs) == {
         "peer-explicit.json5",
         "peer-tls.json5",
+        "peer-tls-acl.json5",
         "router.json5",
         "agent-via-router.json5",
     }
     assert confs["peer-explicit.json5"]["mode"] == "peer"
+    # peer-tls.json5 plus access control (agent/acl.py, tests/test_acl.py): the same links.
+    for key in ("mode", "listen/endpoints", "connect/endpoints", "transport/link/tx/lease"):
+        assert confs["peer-tls-acl.json5"][key] == confs["peer-tls.json5"][key], key
     assert confs["peer-tls.json5"]["mode"] == "peer"
     # The TLS variant reaches the same UAVs, over tls/ only.
     plain = confs["peer-explicit.json5"]["connect/endpoints"]
