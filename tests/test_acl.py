@@ -136,6 +136,13 @@ async def test_forged_puts_and_tokens_never_arrive(tmp_path: Path) -> None:
         assert (keys.go(MISSION), b"go") in got
         seen = await tokens(alive, own_token)
         assert own_token in seen and forged_token not in seen
+        # A liveliness query (Bus.alive_keys) is answered within the same rules.
+        asked = set(await a.alive_keys(keys.alive_all(MISSION), timeout_s=0.5))
+        assert own_token in asked and forged_token not in asked, asked
+        uav1_token = keys.alive(MISSION, "uav1", "real")
+        a.declare_token(uav1_token)
+        await asyncio.sleep(0.3)
+        assert uav1_token in await rogue.alive_keys(keys.alive_all(MISSION), timeout_s=0.5)
         # uav1 may speak under its own keys, and the rule set lets uav2 read it.
         a.publish(keys.uav_key(MISSION, Topic.PLAN, "uav1"), b"from uav1")
         assert (keys.uav_key(MISSION, Topic.PLAN, "uav1"), b"from uav1") in await collect(
