@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import Any, Final
 
 from agent import keys
-from agent.keys import ROOT, Topic
+from agent.keys import Topic
 
 __all__ = [
     "CREDENTIALS_DIR",
@@ -82,7 +82,7 @@ def fleet_acl(uavs: Iterable[str], operators: Iterable[str] = (),
     if len(set(every)) != len(every):
         twice = sorted({x for x in every if every.count(x) > 1})
         raise ValueError(f"ids in more than one role: {twice}")
-    swarm = f"{ROOT}/**"
+    swarm = keys.everything()
     rules = [
         _rule("read", "ingress", _READ, [swarm]),
         _rule("send", "egress", _ALL, [swarm]),
@@ -92,13 +92,13 @@ def fleet_acl(uavs: Iterable[str], operators: Iterable[str] = (),
         {"id": "everyone", "rules": ["read", "send"], "subjects": ["everyone"]}]
     for uav in fleet:
         rules.append(_rule(f"put-{uav}", "ingress", ["put"],
-                           [f"{ROOT}/*/{t.value}/{uav}" for t in _OWN_TOPICS]))
+                           [keys.uav_key_any_mission(t, uav) for t in _OWN_TOPICS]))
         rules.append(_rule(f"token-{uav}", "ingress", ["liveliness_token", "reply"],
-                           [f"{ROOT}/*/{Topic.ALIVE.value}/{uav}/*"]))
+                           [keys.uav_key_any_mission(Topic.ALIVE, uav)]))
         subjects.append({"id": uav, "cert_common_names": [uav]})
         policies.append({"id": uav, "rules": [f"put-{uav}", f"token-{uav}"], "subjects": [uav]})
     if ops:
-        rules.append(_rule("go", "ingress", ["put"], [f"{ROOT}/*/go"]))
+        rules.append(_rule("go", "ingress", ["put"], [keys.go_any_mission()]))
         subjects.append({"id": "operators", "cert_common_names": ops})
         policies.append({"id": "operators", "rules": ["go"], "subjects": ["operators"]})
     if rel:

@@ -30,12 +30,15 @@ __all__ = [
     "Topic",
     "alive",
     "alive_all",
+    "everything",
     "go",
+    "go_any_mission",
     "id_order_key",
     "mission_all",
     "parse",
     "topic_all",
     "uav_key",
+    "uav_key_any_mission",
     "validate_id",
 ]
 
@@ -119,6 +122,24 @@ def alive_all(mission: str) -> str:
 def go(mission: str) -> str:
     """The operator's go."""
     return f"{ROOT}/{validate_id(mission, 'mission')}/go"
+
+
+def uav_key_any_mission(topic: Topic, uav: str) -> str:
+    """``uav``'s key of ``topic`` in every mission (for ALIVE: every instance too); the
+    patterns of access control rules (``agent.acl``)."""
+    chunk = validate_id(uav, "uav id")
+    return f"{ROOT}/*/{topic.value}/{chunk}/*" if topic is Topic.ALIVE else \
+        f"{ROOT}/*/{topic.value}/{chunk}"
+
+
+def go_any_mission() -> str:
+    """The operator's go of every mission."""
+    return f"{ROOT}/*/go"
+
+
+def everything() -> str:
+    """Every key of this project, in every mission."""
+    return f"{ROOT}/**"
 
 
 @dataclass(frozen=True)
