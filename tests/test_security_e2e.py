@@ -187,11 +187,11 @@ async def test_rogues_change_no_plan_of_a_tls_swarm(tmp_path: Path) -> None:
     with processes() as procs:
         ports = {u.id: free_port() for u in mission.fleet}
         clock_epoch = time.time()
-        for sysid, uav in enumerate(mission.fleet, start=1):
-            peers = [tls_endpoint(ports[o.id]) for o in mission.fleet if o.id != uav.id]
-            procs += start_uav(mission, MISSION_PATH, uav.id, sysid, tmp_path, clock_epoch,
-                               SPEEDUP, listen=tls_endpoint(ports[uav.id]), connect=peers,
-                               zenoh=fleet.config_path(uav.id))
+        for sysid, member in enumerate(mission.fleet, start=1):
+            others = [tls_endpoint(ports[o.id]) for o in mission.fleet if o.id != member.id]
+            procs += start_uav(mission, MISSION_PATH, member.id, sysid, tmp_path, clock_epoch,
+                               SPEEDUP, listen=tls_endpoint(ports[member.id]), connect=others,
+                               zenoh=fleet.config_path(member.id))
         await wait_for(lambda: all(kinds("plan").values()), 60, "first plans", tmp_path)
         peers = await rogues(mission, fleet, tmp_path, ports, duration_s=3.0)
         stolen_from_s = SPEEDUP * (time.time() - clock_epoch)  # on the agents' event clock
