@@ -298,7 +298,7 @@ class Agent:
                       "leaves", self.me, event.uav)
         if event.kind == "join":
             self._joined_s[event.uav] = self._proto_now()
-        if event.kind in ("loss", "duplicate") and event.uav in self.last_commit:
+        if event.kind == "loss" and event.uav in self.last_commit:
             self.ghosts[event.uav] = self.last_commit[event.uav]
         elif event.kind == "join":
             self.ghosts.pop(event.uav, None)
@@ -410,8 +410,7 @@ class Agent:
             if msg.uav == self.me:
                 return
             self.last_commit[msg.uav] = msg
-            if self._duplicated(msg.uav):
-                self.ghosts[msg.uav] = msg  # an obstacle, never a member's commit
+            if self._duplicated(msg.uav):  # an obstacle (as a non-member), never a member's
                 self.events.emit("dropped", reason="duplicate_id", uav=msg.uav)
                 return
             if self.status in _READY:
