@@ -76,6 +76,7 @@ from agent.messages import (
     Decoder,
     EpochAnnounce,
     Go,
+    Limits,
     MemberSnapshot,
     PlanCommit,
     State,
@@ -161,8 +162,10 @@ class Agent:
         self.clock = options.clock
         self.events = EventLog(options.events_path, self.me, self.clock)
         self.instance = new_instance_id()
-        self.decoder = Decoder(mission.name)
         a = mission.agent
+        # Defence in depth: a commit the mission's vehicles could not fly never reaches a plan.
+        self.decoder = Decoder(mission.name, Limits(plan_max_speed_m_s=a.vehicle_max_speed_m_s,
+                                                    geofence=mission.scene.geofence))
         self.machine = EpochMachine(
             self.me,
             EpochParams(debounce_s=a.debounce_s, max_delay_s=max(2 * a.debounce_s, 0.4),
@@ -298,6 +301,9 @@ class Agent:
     def _on_membership(self, event: MembershipEvent) -> None:
         kind = {"join": "member_joined", "loss": "member_lost", "duplicate": "duplicate_id"}
         self.events.emit(kind[event.kind], uav=event.uav)
+        if event.kind == "duplicate":
+            log.error("%s: two agents claim UAV id %s: it takes no part in planning until one "
+                      "leaves", self.me, event.uav)
         if event.kind == "join":
             self._joined_s[event.uav] = self._proto_now()
         if event.kind == "loss" and event.uav in self.last_commit:
@@ -313,6 +319,8 @@ class Agent:
         live = self._membership.live if self._membership is not None else frozenset()
         silent = []
         for uav in live - {self.me}:
+            if self._duplicated(uav):
+                continue  # heard, but its States are not taken: whose would they be?
             peer = self.peers.get(uav)
             heard_s = max(peer.received_s if peer is not None else -math.inf,
                           self._joined_s.get(uav, -math.inf))
@@ -364,6 +372,11 @@ class Agent:
             and self.peers[u].state.status in _READY
         }
 
+    def _duplicated(self, uav: str) -> bool:
+        """Two agents claim ``uav`` (two liveliness tokens): nobody plans with it, and if it
+        is this UAV's id, this agent neither announces, adopts, launches nor uploads."""
+        return self._membership is not None and uav in self._membership.duplicates
+
     def _feed_live(self) -> None:
         if self.status not in _READY:
             return
@@ -375,7 +388,8 @@ class Agent:
             msg = self.decoder.decode(key, payload)
             if msg is None:
                 rejected = self.decoder.last_rejection
-                self.events.emit("dropped", reason=str(rejected.reason) if rejected else "invalid",
+                self.events.emit("dropped", reason="invalid",
+                                 why=str(rejected.reason) if rejected is not None else "",
                                  key=key[-64:])
                 continue
             self._on_message(msg)
@@ -392,6 +406,8 @@ class Agent:
                 if msg.instance != self.instance:
                     self.events.emit("duplicate_id", uav=msg.uav)
                 return
+            if self._duplicated(msg.uav):
+                return  # whose State is it? Neither is planned with (nor raises epochs)
             was_ready = msg.uav in self._participants()
             before = self.peers.get(msg.uav)
             if before is not None and before.state.vehicle_link_up != msg.vehicle_link_up:
@@ -405,17 +421,26 @@ class Agent:
         if isinstance(msg, PlanCommit):
             if msg.uav == self.me:
                 return
-            actions = self.machine.notify_commit(msg, now) if self.status in _READY else []
             known = self.last_commit.get(msg.uav)
-            stale = any(isinstance(a, Drop) for a in actions) or (
-                known is not None and (msg.epoch, msg.revision) <= (known.epoch, known.revision))
-            if not stale:  # a late or replayed commit must not become the peer's ghost
+            newer = known is None or (msg.epoch, msg.revision) > (known.epoch, known.revision)
+            if self._duplicated(msg.uav):  # an obstacle (as a non-member), never a member's
+                if newer:
+                    self.last_commit[msg.uav] = msg
+                self.events.emit("dropped", reason="duplicate_id", uav=msg.uav)
+                return
+            actions = self.machine.notify_commit(msg, now) if self.status in _READY else []
+            if newer and not any(isinstance(a, Drop) for a in actions):
+                # a late or replayed (stale-epoch) commit must not become the peer's obstacle
                 self.last_commit[msg.uav] = msg
             if self.status in _READY:
                 self._act(actions)
                 self._round_changed.set()
             return
         if self.status not in _READY:
+            return
+        sender = msg.announcer if isinstance(msg, EpochAnnounce) else getattr(msg, "uav", "")
+        if self._duplicated(sender) or self._duplicated(self.me):
+            self.events.emit("dropped", reason="duplicate_id", uav=sender)
             return
         if isinstance(msg, EpochAnnounce):
             if msg.announcer != self.me:
@@ -428,7 +453,8 @@ class Agent:
     def _act(self, actions: Sequence[Action]) -> None:
         for action in actions:
             if isinstance(action, AnnounceDue):
-                self._announce(action)
+                if not self._duplicated(self.me):
+                    self._announce(action)
             elif isinstance(action, Adopt):
                 self._adopt(action)
             elif isinstance(action, Republish):
@@ -676,6 +702,11 @@ class Agent:
         assert vehicle is not None and traj is not None and rnd.own is not None
         if traj.length_m < 1e-6 and self.arrived:
             return True  # parked at the target: nothing to fly
+        if self._duplicated(self.me) or any(self._duplicated(u) for u in rnd.members):
+            self.events.emit("mission_rejected", epoch=rnd.epoch, uav=self.me,
+                             reason="duplicate uav id: planned with an agent claiming it")
+            await asyncio.sleep(_REFUSED_RETRY_S)
+            return False
         start = (float(traj.waypoints[0, 0]), float(traj.waypoints[0, 1]))
         channel = channel_constraint(self.mission, self.mission.scene.channel(rnd.own.channel),
                                      start)
@@ -743,6 +774,8 @@ class Agent:
         live = self._membership.live if self._membership is not None else frozenset()
         fleet = {u.id for u in self.mission.fleet}
         a = self.mission.agent
+        if self._duplicated(self.me):
+            return False  # another agent claims this UAV's id: stay on the ground
         if self.go_received or (fleet and fleet <= live):
             return True
         if self._swarm_flying():
@@ -891,8 +924,9 @@ class Agent:
     async def _tick(self) -> None:
         while True:
             await asyncio.sleep(_POLL_S)
-            if self.status in _READY:
-                self._act(self.machine.poll(self._proto_now()))
+            # The live set is fed on every tick, not only on events: a duplicated id that
+            # resolves (one of two tokens goes) changes the participants without an event.
+            self._feed_live()
 
 
 def _from_just_ahead(traj: Trajectory, lead_s: float) -> Trajectory:

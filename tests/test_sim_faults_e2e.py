@@ -137,7 +137,8 @@ def check_upload_timeout_link_loss_hostile(rep: dict[str, Any], out: str) -> Non
     # round and changed no plan.
     t_hostile = fault_t(rep, "hostile", "uav1")
     for uav in ("uav2", "uav3"):
-        reasons = {e["reason"] for e in after(of(rep, uav, "dropped"), t_hostile)}
+        # decoder rejections are reason "invalid" with the decoder's reason as "why"
+        reasons = {e.get("why") or e["reason"] for e in after(of(rep, uav, "dropped"), t_hostile)}
         assert set(EXPECTED_DROPS) <= reasons, (uav, reasons)
         assert not after(of(rep, uav, "epoch", "allocation"), t_hostile), uav
         plans = after(of(rep, uav, "plan"), t_hostile)
