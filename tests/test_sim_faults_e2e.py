@@ -129,8 +129,12 @@ def check_upload_timeout_link_loss_hostile(rep: dict[str, Any], out: str) -> Non
     t_end = min(e["t_s"] for e in of(rep, "uav3", "target_reached"))  # then sim stops all
     assert not [e for e in of(rep, "uav2", "member_lost", "member_silent")
                 if e["uav"] == "uav3" and e["t_s"] < t_end]
-    # (from the fault on: a frozen position is no deviation even before the link counts as lost)
-    assert not [e for e in of(rep, "uav3", "plan", "deviation") if t_down < e["t_s"] < t_up]
+    # Nothing judged or planned on the frozen position once the link counts as lost: no
+    # deviation, and no plan begun (its planning time before its commit) until the link is up.
+    speedup = float(rep["speedup"])
+    assert not [e for e in of(rep, "uav3", "deviation") if t_lost < e["t_s"] < t_up]
+    assert not [e for e in of(rep, "uav3", "plan")
+                if t_lost < e["t_s"] - speedup * float(e["plan_time_s"]) < t_up]
     assert rep["uavs"]["uav3"]["reached_target"]
 
     # The hostile burst: every kind dropped and counted by both live agents; it started no
