@@ -14,6 +14,7 @@ exactly as ``sim`` does. Needs root and network namespaces; skipped with the rea
 
 from __future__ import annotations
 
+import math
 import os
 import subprocess
 import sys
@@ -51,6 +52,9 @@ CUT_AT_S = 7.0
 HEAL_AT_S = 14.0
 """... and comes back (7 s wall, 35 s of flight at x5: agents reopen Zenoh after 4 s silent)."""
 DURATION_S = 70.0
+SETTLE_WAIT_S = 5.0
+"""At most this long (wall) for the vehicles to come to rest at their targets [s]."""
+SETTLED_M = 0.3
 
 pytestmark = [
     pytest.mark.slow,
@@ -152,6 +156,17 @@ def _last_enu(work: Path, uav: str, mission: MissionView) -> tuple[float, float,
     return (float(e), float(n), float(u))
 
 
+def _settled(work: Path, uav: str) -> bool:
+    """The vehicle moved less than SETTLED_M over its last simulated second of track."""
+    rows = read_track_rows(work / f"track-{uav}.csv", uav)
+    if len(rows) < 12:
+        return False
+    a, b = rows[-11], rows[-1]
+    ea = pymap3d.geodetic2enu(float(a.lat), float(a.lon), float(a.alt_m), float(b.lat),
+                              float(b.lon), float(b.alt_m))
+    return math.hypot(float(ea[0]), float(ea[1])) < SETTLED_M
+
+
 def _wait(what: str, deadline: float, done: Any, sup: Supervisor) -> None:
     while not done():
         dead = [p.name for p in sup.processes if not p.running() and not p.expected_exit]
@@ -212,6 +227,11 @@ def test_partition_each_side_flies_safely_and_the_swarm_merges_again(
                        for u in uavs)
 
         _wait("every UAV at its target", time.monotonic() + DURATION_S, arrived, sup)
+        # and come to rest there: stopping a vehicle that still drifts past its target would
+        # judge a sample on the way (the end-of-run race that sim itself has, issue 4)
+        end = time.monotonic() + SETTLE_WAIT_S
+        while time.monotonic() < end and not all(_settled(tmp_path, u) for u in uavs):
+            time.sleep(0.2)
         wall_s = time.time() - go_wall
     events = [e for evs in _events(tmp_path, uavs).values() for e in evs]
     tracks = tracks_enu(merge_tracks(read_track_rows(tmp_path / f"track-{u}.csv", u)
