@@ -249,4 +249,5 @@ def clip_from(traj: Trajectory, t0_s: float) -> Trajectory:
     later = times > t0_s
     head = traj.position_at(t0_s)
     waypoints = np.vstack((head, traj.waypoints[later])) if later.any() else np.vstack((head, head))
-    return Trajectory(traj.uav_id, waypoints, speed_m_s=traj.speed_m_s, depart_s=t0_s)
+    return Trajectory(traj.uav_id, waypoints, speed_m_s=traj.speed_m_s, depart_s=t0_s,
+                      until_s=traj.until_s)

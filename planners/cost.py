@@ -82,7 +82,7 @@ class CostModel:
         object.__setattr__(self, "fence_planes", _convex_planes(self.fence))
         if self.peers.count:
             direct = float(np.linalg.norm(self.target - self.start))
-            end = min(float(self.peers.times_s.max()),
+            end = min(float(self.peers.times_s.max()), float(self.peers.until_s.max()),
                       self.depart_s + 3.0 * direct / self.speed_m_s)
             grid = np.arange(self.depart_s, end + self.sample_dt_s, self.sample_dt_s)
             samples = np.empty((self.peers.count, grid.size, 3))
@@ -99,6 +99,7 @@ class CostModel:
             t_dep = self.peers.times_s[:, 0]
             t_arr = self.peers.times_s[:, -1]
             moving = (grid[:, None] > t_dep[None]) & (grid[:, None] < t_arr[None])
+            moving &= grid[:, None] <= self.peers.until_s[None]  # a limited peer ends there
             dz2_t[~moving] = np.inf
             object.__setattr__(self, "peer_dz2", dz2_t)
 
@@ -162,7 +163,8 @@ class CostModel:
         """``(n, m)`` exact distance [m] to each peer while it holds at its start or its end.
 
         A holding peer is a fixed point over a time window; only the part of each candidate
-        segment flown inside that window counts (segment parameter clipped to the window).
+        segment flown inside that window counts (segment parameter clipped to the window). A
+        peer limited in time (``until_s``) holds only up to its limit: the window ends there.
         """
         n = a.shape[0]
         t = np.zeros((n, seg.shape[1] + 1))
@@ -172,9 +174,14 @@ class CostModel:
         span = np.maximum(t1 - t0, 1e-12)
         best = np.full((n, self.peers.count), np.inf)
         wp = self.peers.waypoints
+        until = self.peers.until_s
+        limited = self.peers.limited
         holds = [(wp[:, -1], self.peers.times_s[:, -1], True)]
-        if float(self.peers.times_s[:, 0].max()) > self.depart_s:  # someone leaves after us
-            holds.append((wp[:, 0], self.peers.times_s[:, 0], False))
+        # The start hold lasts until departure or the limit, whichever is first.
+        start_end = np.minimum(self.peers.times_s[:, 0], until) if limited else (
+            self.peers.times_s[:, 0])
+        if float(start_end.max()) > self.depart_s:  # someone leaves after us
+            holds.append((wp[:, 0], start_end, False))
         end_t = float(t[:, -1].max())  # the latest arrival in the batch [s]
         for point, when, after in holds:
             # A candidate is within (time left) * speed of its target after ``when`` (of its
@@ -182,13 +189,21 @@ class CostModel:
             anchor = self.target if after else self.start
             reach = (end_t - when if after else when - self.depart_s) * self.speed_m_s
             gap = np.hypot(point[:, 0] - anchor[0], point[:, 1] - anchor[1])
-            keep = np.flatnonzero((reach > 0.0) & (gap - reach < self.separation_m))
+            near = (reach > 0.0) & (gap - reach < self.separation_m)
+            if after and limited:
+                near &= when <= until  # it stops existing before it arrives
+            keep = np.flatnonzero(near)
             if keep.size == 0:
                 continue
             pt, wh = point[keep], when[keep]
             frac = np.clip((wh - t0) / span, 0.0, 1.0)  # (n, k+1, m')
             lo, hi = (frac, 1.0) if after else (0.0, frac)
             valid = (t1 >= wh) if after else (t0 <= wh)
+            if after and limited:
+                # The end hold lasts from arrival up to the limit only.
+                stop = until[keep]
+                hi = np.clip((stop - t0) / span, 0.0, 1.0)
+                valid = valid & (t0 <= stop)
             wx = pt[:, 0] - a[..., 0, None]
             wy = pt[:, 1] - a[..., 1, None]
             dx, dy = d[..., 0, None], d[..., 1, None]

@@ -11,8 +11,9 @@ moves linearly and its squared norm is a quadratic in t, minimised in closed for
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -197,25 +198,31 @@ def polyline_inside_polygon(paths: ArrayLike, polygon: ArrayLike) -> NDArray[np.
 
 
 def min_distance_timed(
-    wp_a: ArrayLike, times_a: ArrayLike, wp_b: ArrayLike, times_b: ArrayLike
+    wp_a: ArrayLike,
+    times_a: ArrayLike,
+    wp_b: ArrayLike,
+    times_b: ArrayLike,
+    until_s: float = math.inf,
 ) -> tuple[float, float]:
-    """Exact minimum distance [m] between two timed polylines, and when [s] it happens.
+    """Exact minimum distance [m] between two timed polylines up to ``until_s``, and when [s].
 
     Each UAV is at its first waypoint until ``times[0]``, moves linearly between waypoints, and
     holds at its last waypoint after ``times[-1]``. On each interval of the merged breakpoints the
     relative position is ``d(t) = d0 + (d1 - d0) s`` with s in [0, 1]; ``|d|^2`` is minimised in
-    closed form at ``s* = clip(-d0.(d1-d0) / |d1-d0|^2, 0, 1)``.
+    closed form at ``s* = clip(-d0.(d1-d0) / |d1-d0|^2, 0, 1)``. A finite ``until_s`` (one of
+    them stops existing then) is one more breakpoint, and the intervals after it are dropped.
 
     Args:
         wp_a: ``(k, d)`` waypoints [m] of the first trajectory.
         times_a: ``(k,)`` non-decreasing waypoint times [s].
         wp_b: ``(l, d)`` waypoints of the second.
         times_b: ``(l,)`` waypoint times [s].
+        until_s: the last instant that counts [s] (inf: all time).
     """
     pa, ta = _arr(wp_a), _arr(times_a)
     pb, tb = _arr(wp_b), _arr(times_b)
-    lo = min(ta[0], tb[0])
-    hi = max(ta[-1], tb[-1])
+    hi = min(max(ta[-1], tb[-1]), until_s)
+    lo = min(ta[0], tb[0], hi)
     grid = np.unique(np.concatenate((ta, tb, [lo, hi])))
     grid = grid[(grid >= lo) & (grid <= hi)]
     pos_a = _interp_path(pa, ta, grid)
@@ -252,19 +259,42 @@ class TimedPolylines:
     """(m, l, d) waypoints [m]; shorter polylines repeat their last waypoint."""
     times_s: FloatArray
     """(m, l) non-decreasing waypoint times [s]; padding repeats the last time."""
+    until_s: FloatArray = field(default_factory=lambda: np.zeros(0))
+    """(m,) last instant each one exists [s] (inf: always); empty means all inf."""
+
+    def __post_init__(self) -> None:
+        if self.until_s.shape != (self.count,):
+            if self.until_s.size:
+                raise ValueError(f"until_s must have shape ({self.count},), "
+                                 f"got {self.until_s.shape}")
+            object.__setattr__(self, "until_s", np.full(self.count, np.inf))
 
     @property
     def count(self) -> int:
         """How many polylines are stacked."""
         return int(self.times_s.shape[0])
 
+    @property
+    def limited(self) -> bool:
+        """Whether any of them exists only up to a finite time."""
+        return bool(np.isfinite(self.until_s).any())
+
+    def select(self, keep: NDArray[np.bool_] | NDArray[np.intp]) -> TimedPolylines:
+        """The stacked polylines chosen by a boolean mask or index array."""
+        return TimedPolylines(self.waypoints[keep], self.times_s[keep], self.until_s[keep])
+
 
 def stack_timed(
-    polylines: Sequence[tuple[ArrayLike, ArrayLike]], dims: int = 3
+    polylines: Sequence[tuple[ArrayLike, ArrayLike]],
+    dims: int = 3,
+    until_s: Sequence[float] | None = None,
 ) -> TimedPolylines:
-    """Stack ``(waypoints (l, d), times (l,))`` pairs into one :class:`TimedPolylines`."""
+    """Stack ``(waypoints (l, d), times (l,))`` pairs into one :class:`TimedPolylines`.
+
+    ``until_s`` gives each one's last instant [s] (None: all exist for all time).
+    """
     if not polylines:
-        return TimedPolylines(np.zeros((0, 2, dims)), np.zeros((0, 2)))
+        return TimedPolylines(np.zeros((0, 2, dims)), np.zeros((0, 2)), np.zeros(0))
     length = max(len(_arr(t)) for _, t in polylines)
     wps, tss = [], []
     for w, t in polylines:
@@ -272,7 +302,11 @@ def stack_timed(
         pad = length - len(t_)
         wps.append(np.concatenate((w_, np.repeat(w_[-1:], pad, axis=0)), axis=0))
         tss.append(np.concatenate((t_, np.repeat(t_[-1:], pad))))
-    return TimedPolylines(np.stack(wps), np.stack(tss))
+    until = (np.full(len(polylines), np.inf) if until_s is None
+             else np.array(until_s, dtype=np.float64))
+    if until.shape != (len(polylines),) or np.isnan(until).any():
+        raise ValueError(f"until_s needs one time per polyline, got {until_s!r}")
+    return TimedPolylines(np.stack(wps), np.stack(tss), until)
 
 
 def _segment_features(p: FloatArray, t: FloatArray) -> FloatArray:
@@ -302,6 +336,10 @@ def min_distance_timed_batch(
     quadratic minimised in closed form. Holds before the first and after the last waypoint are
     implied. ``O(n * m * (k + l))`` array work, no Python loops over particles or peers.
 
+    A stacked polyline with a finite ``until_s`` adds that instant as one more breakpoint
+    (belonging to neither side, so both keep their segment there), and the intervals after it
+    are dropped: exact over the window, no extra work when every ``until_s`` is inf.
+
     Args:
         paths: ``(n, k, d)`` polylines [m].
         times: ``(n, k)`` vertex times [s].
@@ -317,15 +355,21 @@ def min_distance_timed_batch(
     dims = p.shape[2]
     feat_a = _segment_features(p, t)  # (n, k, 2 d + 2)
     feat_b = _segment_features(others.waypoints, others.times_s)  # (m, kb, 2 d + 2)
-    grid_all = np.concatenate(
-        (np.broadcast_to(t[:, None], (n, m, k)), np.broadcast_to(others.times_s[None], (n, m, kb))),
-        axis=2,
-    )  # (n, m, k + kb)
+    parts = [np.broadcast_to(t[:, None], (n, m, k)),
+             np.broadcast_to(others.times_s[None], (n, m, kb))]
+    limited = others.limited
+    if limited:
+        # Beyond every breakpoint both hold: an inf limit is the same as the latest breakpoint.
+        latest = max(float(t.max(initial=-np.inf)), float(others.times_s.max(initial=-np.inf)))
+        until = np.minimum(others.until_s, latest)
+        parts.append(np.broadcast_to(until[None, :, None], (n, m, 1)))
+    grid_all = np.concatenate(parts, axis=2)  # (n, m, k + kb [+ 1])
     order = np.argsort(grid_all, axis=2, kind="stable")
     grid = np.take_along_axis(grid_all, order, axis=2)
     from_a = order < k
+    from_b = (order >= k) & (order < k + kb) if limited else ~from_a
     ia = np.clip(np.cumsum(from_a, axis=2) - 1, 0, k - 1)
-    ib = np.clip(np.cumsum(~from_a, axis=2) - 1, 0, kb - 1)
+    ib = np.clip(np.cumsum(from_b, axis=2) - 1, 0, kb - 1)
     ga = feat_a[np.arange(n)[:, None, None], ia]  # (n, m, g, 2 d + 2)
     gb = feat_b[np.arange(m)[None, :, None], ib]
     rel = _position(ga, grid, dims) - _position(gb, grid, dims)  # (n, m, g, d)
@@ -335,6 +379,11 @@ def min_distance_timed_batch(
     s = np.clip(-np.sum(d0 * dd, axis=-1) / np.maximum(denom, _EPS), 0.0, 1.0)
     s = np.where(denom > _EPS, s, 0.0)
     diff = d0 + dd * s[..., None]
-    dist = np.sqrt(np.sum(diff * diff, axis=-1)).min(axis=2)
+    seg_d = np.sqrt(np.sum(diff * diff, axis=-1))
+    if limited:
+        # The limit is itself a breakpoint: every interval ends at or before it, or after.
+        seg_d = np.where(grid[:, :, 1:] <= until[None, :, None], seg_d, np.inf)
+    dist = seg_d.min(axis=2)
+    # The earliest breakpoint is never after the limit (the limit is one of them).
     first = np.sqrt(np.sum(rel[:, :, 0] ** 2, axis=-1))
     return np.asarray(np.minimum(dist, first))

@@ -41,7 +41,6 @@ from planners.cost import CostModel
 from planners.fleet import priority_order, uav_seed
 from planners.geometry import (
     FloatArray,
-    TimedPolylines,
     min_distance_timed_batch,
     point_in_polygon,
     polyline_times,
@@ -105,7 +104,8 @@ def build_cost(
     peers = [o for o in others if o.uav_id != task.uav_id]
     if relevance_m is not None and peers:
         noms = _nominals(task, channel)
-        stacked = stack_timed([(o.waypoints, o.times()) for o in peers])
+        stacked = stack_timed([(o.waypoints, o.times()) for o in peers],
+                              until_s=[o.until_s for o in peers])
         paths = np.stack([np.column_stack((q, np.full(len(q), scene.cruise_altitude_m)))
                           for q in noms])
         times = polyline_times(np.stack(noms), scene.speed_m_s, task.depart_s)
@@ -119,7 +119,8 @@ def build_cost(
         threat_centers=np.array([t.center for t in scene.threats], dtype=np.float64).reshape(-1, 2),
         threat_radii_m=np.array([t.radius_m + params.threat_margin_m for t in scene.threats]),
         fence=np.array(fence, dtype=np.float64) if len(fence) >= 3 else None,
-        peers=stack_timed([(o.waypoints, o.times()) for o in peers]),
+        peers=stack_timed([(o.waypoints, o.times()) for o in peers],
+                          until_s=[o.until_s for o in peers]),
         separation_m=scene.safe_distance_m + params.separation_margin_m,
         altitude_m=scene.cruise_altitude_m,
         speed_m_s=scene.speed_m_s,
@@ -205,8 +206,7 @@ def _near_peers(model: CostModel, x: FloatArray, reach_m: float) -> CostModel:
     p3 = np.concatenate((p, np.full((1, p.shape[1], 1), model.altitude_m)), axis=2)
     d = min_distance_timed_batch(p3, times, model.peers)[0]
     keep = d < model.separation_m + reach_m
-    peers = TimedPolylines(model.peers.waypoints[keep], model.peers.times_s[keep])
-    return replace(model, peers=peers)
+    return replace(model, peers=model.peers.select(keep))
 
 
 def _search(model: CostModel, task: UavTask, channel: Channel | None, scene: Scene,
@@ -304,15 +304,18 @@ def _unavoidable(
                                "outside the geofence's altitude band"))
     start = np.array([*task.start, scene.cruise_altitude_m])
     target = np.array([*task.target, scene.cruise_altitude_m])
+    # No path arrives before the straight line would; a peer limited in time (``until_s``)
+    # that is gone by then cannot be met at the target.
+    earliest_arrival_s = task.depart_s + float(np.linalg.norm(target - start)) / scene.speed_m_s
     for o in others:
         if o.uav_id == task.uav_id:
             continue
         d_start = float(np.linalg.norm(o.position_at(task.depart_s) - start))
-        if d_start < scene.safe_distance_m:
+        if d_start < scene.safe_distance_m and task.depart_s <= o.until_s:
             found.append(Violation("separation", f"{d_start:.2f} m from {o.uav_id} at the start "
                                    f"at departure (needs {scene.safe_distance_m:.1f} m)"))
         d_end = float(np.linalg.norm(o.waypoints[-1] - target))
-        if d_end < scene.safe_distance_m:
+        if d_end < scene.safe_distance_m and o.until_s >= earliest_arrival_s:
             found.append(Violation("separation", f"{o.uav_id} ends {d_end:.2f} m from the target "
                                    f"(needs {scene.safe_distance_m:.1f} m)"))
     return tuple(found)

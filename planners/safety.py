@@ -39,11 +39,13 @@ class Violation:
 
 
 def min_separation(a: Trajectory, b: Trajectory) -> tuple[float, float]:
-    """Exact minimum 3-D distance [m] between two trajectories over all time, and when [s].
+    """Exact minimum 3-D distance [m] between two trajectories while both exist, and when [s].
 
-    Both sit at their first waypoint before departure and hold at the last after arrival.
+    Both sit at their first waypoint before departure and hold at the last after arrival; only
+    instants up to the earlier of their ``until_s`` count.
     """
-    return min_distance_timed(a.waypoints, a.times(), b.waypoints, b.times())
+    return min_distance_timed(a.waypoints, a.times(), b.waypoints, b.times(),
+                              until_s=min(a.until_s, b.until_s))
 
 
 def check_trajectory(
@@ -58,8 +60,9 @@ def check_trajectory(
         scene: threats, geofence, d_s.
         trajectory: the candidate.
         channel: the allocated channel whose gate it must cross, or None for no gate constraint.
-        others: trajectories to keep ``scene.safe_distance_m`` from at every instant (a peer with
-            the same ``uav_id`` as the candidate is skipped: it is the UAV's own old plan).
+        others: trajectories to keep ``scene.safe_distance_m`` from at every instant they exist
+            (up to their ``until_s``; a peer with the same ``uav_id`` as the candidate is
+            skipped: it is the UAV's own old plan).
     """
     wp = trajectory.waypoints
     xy = wp[:, :2]
@@ -83,7 +86,8 @@ def check_trajectory(
     peers = [o for o in others if o.uav_id != trajectory.uav_id]
     if peers:
         # One exact batched pass over all peers; the pairwise form names when, for violators.
-        stacked = stack_timed([(o.waypoints, o.times()) for o in peers])
+        stacked = stack_timed([(o.waypoints, o.times()) for o in peers],
+                              until_s=[min(o.until_s, trajectory.until_s) for o in peers])
         dists = min_distance_timed_batch(wp[None], trajectory.times()[None], stacked)[0]
         for other, d_all in zip(peers, dists, strict=True):
             if d_all >= scene.safe_distance_m + 1e-9:

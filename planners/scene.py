@@ -6,10 +6,13 @@ gates are horizontal segments, and a trajectory's waypoints carry the altitude e
 
 Timing semantics (shared with ``plan --json`` in CONTRACTS.md): a UAV leaves its first waypoint
 at ``depart_s`` and flies the polyline at constant ``speed_m_s``, then holds at its last waypoint.
+As an obstacle, a trajectory may be limited in time (``until_s``): it exists only up to that
+instant, e.g. a peer's old plan that it will stop flying once it has reacted to a new one.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -126,11 +129,16 @@ class Trajectory:
     speed_m_s: float
     depart_s: float = 0.0
     """Departure time from the first waypoint [s]."""
+    until_s: float = math.inf
+    """As an obstacle it exists only up to this time [s] (inf: always). Separation checks
+    against it ignore every later instant; it does not change where it is before."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "waypoints", _frozen_array(self.waypoints, 3))
         if not self.speed_m_s > 0.0:
             raise ValueError(f"speed_m_s must be > 0, got {self.speed_m_s}")
+        if math.isnan(self.until_s) or self.until_s == -math.inf:
+            raise ValueError(f"until_s must be a time or inf, got {self.until_s}")
 
     @property
     def length_m(self) -> float:

@@ -157,3 +157,59 @@ def test_polyline_inside_polygon_sees_edges_not_just_vertices() -> None:
     below = across_notch + np.array([0.0, -15.0])  # runs below the notch
     batch = np.stack((across_notch, below))
     np.testing.assert_array_equal(polyline_inside_polygon(batch, U_SHAPE), [False, True])
+
+
+def _until_strategy() -> st.SearchStrategy[float]:
+    return st.one_of(st.floats(-10.0, 70.0, allow_nan=False), st.just(float("inf")))
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(2, 6), st.integers(2, 6), _until_strategy())
+def test_windowed_timed_min_distance_is_exact_against_dense_sampling(
+        seed: int, ka: int, kb: int, until_s: float) -> None:
+    """Up to ``until_s`` only: never above a sampled instant of the window, attained inside it,
+    and dense sampling of the window converges to it."""
+    rng = np.random.default_rng(seed)
+    wa, ta = _timed(rng, ka)
+    wb, tb = _timed(rng, kb)
+    d, t = min_distance_timed(wa, ta, wb, tb, until_s=until_s)
+    hi = min(until_s, 65.0)
+    grid = np.concatenate((np.linspace(-15.0, hi, 40001), ta[ta <= hi], tb[tb <= hi]))
+    dense = _dense_min(wa, ta, wb, tb, grid)
+    assert t <= until_s + 1e-9
+    assert d <= dense + 1e-9
+    assert abs(_dense_min(wa, ta, wb, tb, np.array([t])) - d) < 1e-6
+    seg_speed = max(np.max(np.linalg.norm(np.diff(w, axis=0), axis=1)
+                           / np.maximum(np.diff(tt), 1e-9)) for w, tt in ((wa, ta), (wb, tb)))
+    assert dense - d <= 2.0 * seg_speed * ((hi + 15.0) / 40000) + 1e-6
+    # Restricting the window can only raise the minimum; inf is today's all-time distance.
+    assert d >= min_distance_timed(wa, ta, wb, tb)[0] - 1e-12
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.lists(_until_strategy(), min_size=3, max_size=3))
+def test_windowed_batched_distance_equals_pairwise(seed: int, until_s: list[float]) -> None:
+    rng = np.random.default_rng(seed)
+    batch = [_timed(rng, 5) for _ in range(4)]
+    others = [_timed(rng, int(rng.integers(2, 7))) for _ in range(3)]
+    got = min_distance_timed_batch(np.stack([w for w, _ in batch]),
+                                   np.stack([t for _, t in batch]),
+                                   stack_timed(others, until_s=until_s))
+    for i, (wa, ta) in enumerate(batch):
+        for j, (wb, tb) in enumerate(others):
+            want = min_distance_timed(wa, ta, wb, tb, until_s=until_s[j])[0]
+            assert abs(got[i, j] - want) < 1e-9, (i, j, got[i, j], want)
+
+
+def test_obstacle_gone_before_the_crossing_does_not_count() -> None:
+    # a crosses b's hover point (10, 0) at t = 1 s; b exists only up to t = 0.5 s.
+    wa = np.array([[0.0, 0.0, 0.0], [20.0, 0.0, 0.0]])
+    wb = np.array([[10.0, 0.0, 0.0], [10.0, 0.0, 0.0]])
+    ta, tb = np.array([0.0, 2.0]), np.array([0.0, 0.0])
+    d, t = min_distance_timed(wa, ta, wb, tb, until_s=0.5)
+    assert abs(d - 5.0) < 1e-12 and abs(t - 0.5) < 1e-12
+    assert min_distance_timed(wa, ta, wb, tb)[0] < 1e-12
+    batch = min_distance_timed_batch(wa[None], ta[None], stack_timed([(wb, tb)], until_s=[0.5]))
+    assert abs(float(batch[0, 0]) - 5.0) < 1e-12
+    # Gone before either moves: the distance between the two starts.
+    assert abs(min_distance_timed(wa, ta + 5.0, wb, tb + 5.0, until_s=1.0)[0] - 10.0) < 1e-12

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from planners.params import PlannerParams
-from planners.planning import plan_fleet, plan_own
+from planners.planning import build_cost, plan_fleet, plan_own
 from planners.safety import check_trajectory, min_separation
 from planners.scene import Channel, Geofence, Scene, Threat, Trajectory, UavTask
 from planners.shortest import shortest_around_circle
@@ -109,3 +111,54 @@ def test_without_a_geofence_polygon_the_search_box_still_spans_the_detour() -> N
     res = plan_own(open_sky, TASK, open_sky.channel("top"), [], FAST, seed=2)
     assert res.feasible and res.trajectory is not None
     assert res.trajectory.waypoints[:, 1].max() > 200.0
+
+
+def test_a_peer_parked_on_the_target_but_gone_before_arrival_is_not_unavoidable() -> None:
+    """A time-limited peer (``until_s``) on the target matters only if still there on arrival."""
+    scene = paper_scene()
+    gone = Trajectory("uav0", np.array([[1400.0, 5.0, 30.0]] * 2), speed_m_s=10.0, until_s=60.0)
+    res = plan_own(scene, TASK, scene.channel("top"), [gone], FAST, seed=0)
+    assert res.feasible and res.trajectory is not None
+    assert min_separation(res.trajectory, gone)[0] >= scene.safe_distance_m
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_sampled_separation_never_counts_instants_after_a_peers_limit(seed: int) -> None:
+    """The swarm search's sampled separation sees a subset of the instants the exact windowed
+    distance does, so its minimum is never lower; and the exact cost equals the pairwise
+    windowed distance. Random peers crossing the corridor, random limits."""
+    rng = np.random.default_rng(seed)
+    scene = paper_scene()
+    peers = []
+    for j in range(4):
+        x = rng.uniform(100.0, 1300.0)
+        wp = np.array([[x, rng.uniform(-400, 400), 30.0], [x + rng.uniform(-300, 300),
+                       rng.uniform(-400, 400), 30.0], [rng.uniform(0, 1400), 0.0, 30.0]])
+        until = float(rng.choice([np.inf, rng.uniform(0.0, 150.0)]))
+        peers.append(Trajectory(f"uav{j + 2}", wp, speed_m_s=10.0,
+                                depart_s=float(rng.uniform(0, 40)), until_s=until))
+    model = build_cost(scene, TASK, scene.channel("top"), peers, FAST)
+    x = rng.uniform(-300.0, 1500.0, (16, 2 * FAST.waypoints))
+    exact = model.violations(x)[:, 3]
+    sampled = dataclasses.replace(model, exact_separation=False).violations(x)[:, 3]
+    assert np.all(sampled <= exact + 1e-6)
+    p = model.paths(x)
+    for i in range(len(x)):
+        t = Trajectory("uav1", np.column_stack((p[i], np.full(len(p[i]), 30.0))), speed_m_s=10.0)
+        short = sum(max(0.0, model.separation_m - min_separation(t, o)[0]) for o in peers)
+        assert abs(short - exact[i]) < 1e-6
+
+
+@pytest.mark.parametrize("exact", [True, False])
+def test_a_hovering_peer_that_is_gone_before_we_pass_costs_nothing(exact: bool) -> None:
+    """Holds are handled exactly in both cost modes; a limit ends the hold."""
+    scene = paper_scene()
+    x = np.tile([350.0, 150.0, 700.0, 300.0, 1050.0, 150.0], 1)[None]
+    params = dataclasses.replace(FAST, waypoints=3)
+    for until_s, short in ((np.inf, True), (10.0, False), (60.0, False), (90.0, True)):
+        hover = Trajectory("uav2", np.array([[700.0, 305.0, 30.0]] * 2), speed_m_s=10.0,
+                           until_s=until_s)
+        model = dataclasses.replace(build_cost(scene, TASK, None, [hover], params),
+                                    exact_separation=exact)
+        assert (model.violations(x)[0, 3] > 10.0) == short, until_s

@@ -82,3 +82,22 @@ def test_min_separation_symmetric_and_matches_sampling() -> None:
     assert d_ab <= sampled + 1e-9
     np.testing.assert_allclose(np.linalg.norm(a.position_at(t_ab) - b.position_at(t_ab)), d_ab,
                                atol=1e-6)
+
+
+def test_a_peer_limited_in_time_counts_only_while_it_exists() -> None:
+    """``until_s``: the crossing at ~38 s counts only if the peer still exists then."""
+    mine = traj(CLEAN)
+    path = [(350.0, 500.0), (350.0, -100.0)]
+    soon = traj(path, uav="uav2", depart_s=3.0)
+    d_all, t_all = min_separation(mine, soon)
+    assert d_all < 20.0 and 30.0 < t_all < 45.0
+    gone = Trajectory("uav2", soon.waypoints, speed_m_s=10.0, depart_s=3.0, until_s=30.0)
+    assert check_trajectory(SCENE, mine, TOP, [gone]) == ()
+    d_gone, t_gone = min_separation(mine, gone)
+    assert d_gone >= 20.0 and t_gone <= 30.0
+    # Symmetric: the limit of either side bounds the window.
+    assert min_separation(gone, mine) == pytest.approx((d_gone, t_gone))
+    still = Trajectory("uav2", soon.waypoints, speed_m_s=10.0, depart_s=3.0, until_s=t_all + 1)
+    assert kinds(check_trajectory(SCENE, mine, TOP, [still])) == {"separation"}
+    with pytest.raises(ValueError, match="until_s"):
+        Trajectory("uav2", soon.waypoints, speed_m_s=10.0, until_s=float("nan"))
