@@ -119,6 +119,10 @@ class AgentParams:
     """The vehicle's top horizontal speed [m/s]."""
     acceptance_radius_m: float = 2.0
     """A waypoint counts as reached within this distance [m]."""
+    reaction_horizon_s: float = 2.0
+    """How long a lower-priority UAV may still fly its previous plan after a higher-priority
+    one replans (its commit wait, replan and upload) [s, wall]; plans keep d_s from those
+    flights that long (times the sim speedup, plus the in-flight lead). 0 turns it off."""
 
 
 @dataclass(frozen=True)
@@ -351,6 +355,7 @@ def mission_from_spec(spec: MissionSpec) -> Mission:
         launch_wait_s=a.launch_wait_s, debounce_s=a.debounce_s,
         deviation_margin_m=a.deviation_margin_m, on_shutdown=a.on_shutdown,
         vehicle_max_speed_m_s=a.vehicle_max_speed_m_s, acceptance_radius_m=a.acceptance_radius_m,
+        reaction_horizon_s=a.reaction_horizon_s,
     )
     p = spec.planner
     return Mission(

@@ -188,6 +188,13 @@ class AgentSpec(_Strict):
     acceptance_radius_m: Annotated[
         Positive, Field(description="A waypoint counts as reached within this distance [m].")
     ] = 2.0
+    reaction_horizon_s: Annotated[
+        Finite,
+        Field(ge=0, le=30, description="How long a lower-priority UAV may still fly its "
+              "previous plan after a higher-priority one replans (commit wait, replan, upload); "
+              "plans keep safe_distance_m from those flights that long [s, wall]. 0 turns it "
+              "off."),
+    ] = 2.0
 
 
 class FleetUavSpec(_Strict):

@@ -24,7 +24,31 @@ announcement, counted in mission seconds (``speedup`` times faster in ``sim``). 
 is compared between agents, so skewed system clocks are harmless.
 
 Ghosts: a lost member's last commit stays an obstacle for every later plan (including its hold
-at the target afterwards: its autopilot may still be flying it), until it comes back.
+at the target afterwards: its autopilot may still be flying it), until it is back as a member of
+an epoch this agent adopted (a rejoined UAV keeps flying that plan until then).
+
+Reaction horizon (:mod:`agent.horizon`): a plan also keeps d_s from what every lower-priority
+member is flying now (its latest commit, and while that is young the one before), up to
+``now + H`` on the plan clock, H = ``agent.reaction_horizon_s`` x speedup + the in-flight lead:
+that long a lower-priority member may need to react to this plan (commit wait, its replan, the
+upload, the lead). The safety gate checks the same set. A lower-priority UAV already too close
+at departure is left out (event ``horizon_relaxed``), and when the whole set makes planning
+infeasible the plan is made without it (as before the horizon, same event), so the swarm never
+freezes. Commits on the plan clock of an epoch this agent never adopted (it was frozen or cut
+off then) are placed in time from the member's latest State.
+
+Termination with the horizon. What makes an agent replan is unchanged: a conflicting commit of a
+*higher*-priority member of the epoch (or its own deviation); lower-priority commits never
+trigger a replan, they are only read, as a snapshot, when a plan starts. So the bound of
+:mod:`agent.epoch` (rank 0 commits once per trigger, R_k <= sum_{j<k} (R_j + 1)) still holds,
+and the dependency order stays acyclic in time: a plan depends on higher-priority commits of
+this epoch and on lower-priority commits made *before* it started (the lower ones' new commits
+in this epoch depend on it, and are made afterwards). A lower-priority member that then finds a
+conflict replans, as before, at most once per higher-priority commit.
+
+Resume: a process that was stopped (SIGSTOP, a long GC pause) sees stale telemetry for a moment
+(MAVSDK delivers the queued samples first): for ``_RESUME_SETTLE_S`` after a gap, and while the
+vehicle link is down, it neither checks deviation nor replans from its own position.
 
 Deviation: off or behind its own plan by more than ``agent.deviation_margin_m``, the agent
 replans from where it will be and commits a new revision; lower-priority members whose plans
@@ -64,6 +88,13 @@ from agent.epoch import (
 )
 from agent.errors import VehicleError
 from agent.events import EventLog
+from agent.horizon import (
+    CommitLog,
+    align_shift,
+    close_at_departure,
+    horizon_mission_s,
+    reaction_obstacles,
+)
 from agent.membership import Membership, MembershipEvent
 from agent.messages import (
     AllocationDigest,
@@ -119,6 +150,10 @@ _LEAD_S = 1.5
 _REPLAN_AHEAD_S = 0.3
 """A replan in flight starts where the vehicle will be this long from now [s, wall]."""
 _ARRIVED_M = 5.0
+_RESUME_GAP_S = 1.0
+"""A pause of the event loop longer than this means the process was stopped [s, wall]."""
+_RESUME_SETTLE_S = 1.0
+"""After such a pause, own telemetry is not trusted for this long [s, wall]."""
 
 
 @dataclass(frozen=True)
@@ -163,6 +198,12 @@ class Agent:
         self.peers: dict[str, _Peer] = {}
         self.last_commit: dict[str, PlanCommit] = {}
         self.ghosts: dict[str, PlanCommit] = {}
+        self.commit_log = CommitLog()
+        """Recent commits per peer and epoch: what lower-priority members may be flying."""
+        self._reaction: tuple[int, int, tuple[Trajectory, ...]] | None = None
+        """(epoch, revision, lower-priority flights) the own latest plan was made against."""
+        self._settle_until_s = -math.inf
+        self._last_tick_s: float | None = None
         self.go_received = False
         self.launched = False
         self.started_s = self._proto_now()
@@ -287,8 +328,7 @@ class Agent:
         self.events.emit(kind[event.kind], uav=event.uav)
         if event.kind == "loss" and event.uav in self.last_commit:
             self.ghosts[event.uav] = self.last_commit[event.uav]
-        elif event.kind == "join":
-            self.ghosts.pop(event.uav, None)
+        # A join keeps the ghost: the UAV flies that plan until it is a member (see _adopt).
         if event.kind == "loss":
             self.peers.pop(event.uav, None)
         self._feed_live()
@@ -340,6 +380,7 @@ class Agent:
             if msg.uav == self.me:
                 return
             self.last_commit[msg.uav] = msg
+            self.commit_log.record(msg, now)
             if self.status in _READY:
                 self._act(self.machine.notify_commit(msg, now))
                 self._round_changed.set()
@@ -409,6 +450,8 @@ class Agent:
 
     def _adopt(self, adopt: Adopt) -> None:
         ann = adopt.announce
+        for uav in ann.members:
+            self.ghosts.pop(uav, None)  # a member again: its commits count from now on
         decision = decide(self.mission, ann)
         self.decision = decision
         self.digest = decision.digest
@@ -450,11 +493,55 @@ class Agent:
         for uav in rnd.higher:
             c = current.get(uav) or self.last_commit.get(uav)
             if c is not None:
-                shift = 0.0 if c.epoch == rnd.epoch else self._shift_to_current(c.epoch)
-                out.append(commit_trajectory(c, shift))
+                out.append(commit_trajectory(c, self._commit_shift(c)))
         for uav, c in self.ghosts.items():
             if uav not in rnd.members and uav != self.me:
-                out.append(commit_trajectory(c, self._shift_to_current(c.epoch)))
+                out.append(commit_trajectory(c, self._commit_shift(c)))
+        return out
+
+    def _commit_shift(self, c: PlanCommit) -> float:
+        """Shift of a commit's times onto the current plan clock [mission s].
+
+        Exact for epochs this agent adopted; otherwise from where the UAV's latest State put
+        it on that plan (:func:`agent.horizon.align_shift`), or 0 without one.
+        """
+        cur = self.machine.current
+        if cur is None or c.epoch == cur.epoch:
+            return 0.0
+        offset = self.machine.plan_offset_s(c.epoch)
+        if offset is not None:
+            return offset * self.clock.speedup
+        peer = self.peers.get(c.uav)
+        if peer is None:
+            return 0.0
+        seen_plan_s = (peer.received_s - self.machine.plan_starts_s[cur.epoch]) \
+            * self.clock.speedup
+        return align_shift(commit_trajectory(c), peer.state.position_enu, seen_plan_s)
+
+    def _reaction_set(self, rnd: PlanningRound, from_s: float) -> list[Trajectory]:
+        """What the lower-priority members fly while they react to a plan started now, as
+        obstacles from ``from_s`` up to now + the reaction horizon (module docs)."""
+        a = self.mission.agent
+        if a.reaction_horizon_s <= 0.0:
+            return []  # turned off: prioritised planning as before
+        horizon_s = horizon_mission_s(a.reaction_horizon_s, self.clock.speedup, _LEAD_S)
+        now = self._proto_now()
+        flights = [
+            (c, self._commit_shift(c))
+            for uav in rnd.members[rnd.rank + 1:]
+            for c in self.commit_log.flying(uav, now, a.reaction_horizon_s)
+        ]
+        until_s = max(self._plan_now(), 0.0) + horizon_s
+        return reaction_obstacles(flights, from_s, until_s)
+
+    def _gate_obstacles(self, rnd: PlanningRound, from_s: float) -> list[Trajectory]:
+        """What the safety gate checks: the planner's obstacles now, and the lower-priority
+        flights the own latest plan was made against."""
+        out = self._obstacles(rnd, from_s)
+        own = rnd.own
+        if (self._reaction is not None and own is not None
+                and self._reaction[:2] == (rnd.epoch, own.revision)):
+            out += [clip_from(t, from_s) for t in self._reaction[2] if t.until_s > from_s]
         return out
 
     async def _plan_round(self, rnd: PlanningRound, decision: RoundDecision) -> None:
@@ -528,9 +615,19 @@ class Agent:
         v = self._velocity_enu(vs)
         return math.hypot(v[0], v[1])
 
+    def _own_telemetry_trusted(self) -> bool:
+        """False while the vehicle link is down or just after a resume (stale samples)."""
+        vs = self._vehicle.state if self._vehicle is not None else None
+        return vs is not None and vs.link_ok and self._proto_now() >= self._settle_until_s
+
     async def _plan_once(self, rnd: PlanningRound, decision: RoundDecision) -> None:
         scene = self.mission.scene
         first = rnd.own is None
+        if self._plan_now() >= 0.0 and not self._own_telemetry_trusted():
+            # A replan from a stale position would send the vehicle back to where it was.
+            self._force_replan = True
+            await asyncio.sleep(_REFUSED_RETRY_S)
+            return
         start, depart_s = self._departure(decision)
         self._force_replan = False
         target = decision.targets[self.me]
@@ -542,12 +639,28 @@ class Agent:
                                                    depart_s=depart_s), 0.0)
             return
         task = own_task(decision, self.me, start, depart_s)
-        others = self._obstacles(rnd, self._check_from(depart_s))
+        from_s = self._check_from(depart_s)
+        others = self._obstacles(rnd, from_s)
+        lower = self._reaction_set(rnd, from_s)
+        close = close_at_departure(lower, (*start, scene.cruise_altitude_m), depart_s,
+                                   scene.safe_distance_m)
+        if close:
+            self.events.emit("horizon_relaxed", epoch=rnd.epoch, uavs=sorted(set(close)),
+                             reason="too close at departure")
+            lower = [o for o in lower if o.uav_id not in close]
         seed = uav_seed(rnd.epoch * 1_000_003 + (0 if first else rnd.replans + 1),
                         self.me) % (2**63)
         t0 = time.perf_counter()
         result = await asyncio.to_thread(
-            plan_own, scene, task, channel, others, self.mission.planner, seed)
+            plan_own, scene, task, channel, [*others, *lower], self.mission.planner, seed)
+        if result.trajectory is None and lower:
+            log.info("%s: infeasible with the lower-priority flights; planning without them",
+                     self.me)
+            self.events.emit("horizon_relaxed", epoch=rnd.epoch,
+                             uavs=sorted({o.uav_id for o in lower}), reason="infeasible")
+            lower = []
+            result = await asyncio.to_thread(
+                plan_own, scene, task, channel, others, self.mission.planner, seed)
         plan_time_s = time.perf_counter() - t0
         if result.trajectory is None:
             reasons = "; ".join(f"{v.kind}: {v.detail}" for v in result.violations)
@@ -556,6 +669,8 @@ class Agent:
             await asyncio.sleep(1.0)  # retried (the peers may have moved on) without spinning
             return
         self._commit(rnd, decision, result.trajectory, plan_time_s)
+        assert rnd.own is not None
+        self._reaction = (rnd.epoch, rnd.own.revision, tuple(lower))
         # Higher-priority commits that arrived while planning were not in ``others``.
         own = rnd.own
         if own is not None and any(self._conflicts(own, c) for c in rnd.constraints()):
@@ -586,7 +701,7 @@ class Agent:
         home = vehicle.state.home
         limits = UploadLimits(max_speed_m_s=self.mission.agent.vehicle_max_speed_m_s,
                               acceptance_radius_m=self.mission.agent.acceptance_radius_m)
-        obstacles = self._obstacles(rnd, self._check_from(traj.depart_s))
+        obstacles = self._gate_obstacles(rnd, self._check_from(traj.depart_s))
         # The whole trajectory is checked; what is flown leaves out its start, where the
         # vehicle is already (in flight it may be a little past it, and turning back to it
         # would stop the vehicle in front of its followers).
@@ -702,6 +817,14 @@ class Agent:
         while not (vehicle.state.in_air and vehicle.state.relative_altitude_m >= cruise_m):
             await asyncio.sleep(_POLL_S)
 
+    def _note_resume(self) -> None:
+        """After a pause of the event loop (the process was stopped), distrust telemetry."""
+        now = self._proto_now()
+        if self._last_tick_s is not None and now - self._last_tick_s > _RESUME_GAP_S:
+            self._settle_until_s = now + _RESUME_SETTLE_S
+            self.events.emit("resumed", gap_s=round(now - self._last_tick_s, 3))
+        self._last_tick_s = now
+
     def _set_status(self, status: Status) -> None:
         """Change the status and tell the peers at once (it decides who plans in an epoch)."""
         if status != self.status:
@@ -734,7 +857,7 @@ class Agent:
                 self._check_deviation(pos)
 
     def _check_deviation(self, pos: tuple[float, float, float]) -> None:
-        if self.arrived or self.own is None:
+        if self.arrived or self.own is None or not self._own_telemetry_trusted():
             return
         now = self._proto_now()
         if now - self._last_deviation_s < _DEVIATION_COOLDOWN_S:
@@ -778,6 +901,7 @@ class Agent:
     async def _tick(self) -> None:
         while True:
             await asyncio.sleep(_POLL_S)
+            self._note_resume()
             if self.status in _READY:
                 self._act(self.machine.poll(self._proto_now()))
 

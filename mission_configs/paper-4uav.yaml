@@ -67,6 +67,7 @@ agent:
   on_shutdown: continue      # when the agent stops, the vehicle: continue | hold | rtl
   vehicle_max_speed_m_s: 12.0  # the vehicle's top speed (PX4 MPC_XY_VEL_MAX) [m/s]
   acceptance_radius_m: 2.0   # a waypoint counts as reached within this distance [m]
+  reaction_horizon_s: 2.0    # plans keep d_s from lower-priority UAVs' old plans this long [s]
 
 # The UAVs, for `plan` and `sim` (a real UAV takes its start from GPS). Ids: letters, digits,
 # '-' and '_'. Planning priority follows the ids in natural order (uav2 before uav10).

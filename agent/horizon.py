@@ -1,0 +1,145 @@
+"""The reaction horizon: what lower-priority members fly while they react to a new plan.
+
+Prioritised planning makes a UAV of rank k plan against the commits of ranks < k only. That is
+safe when every plan takes effect at the same instant, but in flight it does not: a lower-priority
+member needs a few seconds (its higher-priority commits, its own replan, the upload, the in-flight
+lead) before its new plan moves the vehicle, and all that time it flies what it committed
+before. A higher-priority replan that ignores this can cut into it (issue 4: a thawed rank-0
+agent replanned from where it was and flew 19.3 m from uav2, d_s 20 m).
+
+So a planner also treats each lower-priority member's *current flight* as an obstacle, limited in
+time (``Trajectory.until_s``) to ``now + H``, the reaction horizon: after H the member flies a
+plan that was made against this one (or that does not conflict with it: the epoch machine makes it
+replan otherwise). What a member may be flying now (:meth:`CommitLog.flying`): its latest commit,
+and - while that one is younger than H - the commit before it from an older epoch (the member
+may not have uploaded the new one yet).
+
+Everything here is pure (no clock, no I/O): the runtime passes its protocol time, the plan-clock
+shifts and the peers' latest States in.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from agent.messages import PlanCommit
+from agent.round import clip_from, commit_trajectory
+from planners.geometry import point_segment_distance
+from planners.scene import Trajectory
+
+__all__ = [
+    "CommitLog",
+    "align_shift",
+    "close_at_departure",
+    "horizon_mission_s",
+    "reaction_obstacles",
+]
+
+
+@dataclass
+class CommitLog:
+    """Per UAV, its latest commit of each recent epoch and when that epoch's first one arrived."""
+
+    keep_epochs: int = 4
+    """Epochs remembered per UAV (older ones are forgotten)."""
+    _latest: dict[str, dict[int, PlanCommit]] = field(default_factory=dict)
+    _first_seen_s: dict[tuple[str, int], float] = field(default_factory=dict)
+
+    def record(self, commit: PlanCommit, seen_s: float) -> None:
+        """Remember ``commit`` (received at protocol time ``seen_s``) if it is the newest."""
+        per = self._latest.setdefault(commit.uav, {})
+        known = per.get(commit.epoch)
+        if known is not None and known.revision >= commit.revision:
+            return
+        per[commit.epoch] = commit
+        self._first_seen_s.setdefault((commit.uav, commit.epoch), seen_s)
+        for old in sorted(per)[: -self.keep_epochs]:
+            del per[old]
+            self._first_seen_s.pop((commit.uav, old), None)
+
+    def flying(self, uav: str, now_s: float, horizon_s: float) -> tuple[PlanCommit, ...]:
+        """The commits ``uav`` may be flying at protocol time ``now_s`` (oldest first).
+
+        Its latest commit; and the latest one of the epoch before, while the newest epoch's
+        first commit is younger than ``horizon_s`` (the member may still be flying the old one).
+        """
+        per = self._latest.get(uav, {})
+        if not per:
+            return ()
+        epochs = sorted(per)
+        newest = per[epochs[-1]]
+        young = now_s - self._first_seen_s[(uav, epochs[-1])] < horizon_s
+        if len(epochs) >= 2 and young:
+            return (per[epochs[-2]], newest)
+        return (newest,)
+
+
+def horizon_mission_s(reaction_horizon_s: float, speedup: float, lead_s: float) -> float:
+    """The reaction horizon on the plan clock [mission s].
+
+    ``reaction_horizon_s`` covers the wall-clock steps (commit wait, planning, upload) and is
+    ``speedup`` times longer in mission seconds; the in-flight lead is already in mission
+    seconds (a new mission's first item lies ``lead_s`` ahead on the plan).
+    """
+    return reaction_horizon_s * speedup + lead_s
+
+
+def align_shift(trajectory: Trajectory, position_enu: Sequence[float], at_s: float) -> float:
+    """The time shift that puts ``trajectory`` where a UAV was seen at plan time ``at_s``.
+
+    For a commit on an epoch's plan clock this agent never adopted (it was frozen or
+    partitioned then): the point of the polyline nearest the reported position (horizontal) is
+    where the UAV is on its plan, and the shift moves that point's time to ``at_s``. A UAV
+    within its deviation margin of the plan is placed to within that margin.
+    """
+    xy = trajectory.waypoints[:, :2]
+    p = np.asarray(position_enu[:2], dtype=np.float64)
+    a, b = xy[:-1], xy[1:]
+    d = point_segment_distance(p, a, b)
+    i = int(np.argmin(d))
+    seg = b[i] - a[i]
+    seg_len = float(np.hypot(seg[0], seg[1]))
+    frac = 0.0 if seg_len < 1e-9 else float(np.clip(np.dot(p - a[i], seg) / seg_len**2, 0, 1))
+    tau = float(trajectory.times()[i]) + frac * seg_len / trajectory.speed_m_s
+    return at_s - tau
+
+
+def reaction_obstacles(
+    flights: Iterable[tuple[PlanCommit, float]], from_s: float, until_s: float
+) -> list[Trajectory]:
+    """Lower-priority flights as obstacles from ``from_s`` up to ``until_s`` (plan clock).
+
+    Args:
+        flights: (commit, shift onto the current plan clock [s]) pairs.
+        from_s: when the own plan's separation check starts (see ``clip_from``).
+        until_s: now + the reaction horizon [s]; a flight gone by ``from_s`` is left out.
+    """
+    if not until_s > from_s:
+        return []
+    out = []
+    for commit, shift in flights:
+        traj = commit_trajectory(commit, shift)
+        limited = Trajectory(traj.uav_id, traj.waypoints, speed_m_s=traj.speed_m_s,
+                             depart_s=traj.depart_s, until_s=until_s)
+        out.append(clip_from(limited, from_s))
+    return out
+
+
+def close_at_departure(
+    obstacles: Sequence[Trajectory], start_enu: Sequence[float], depart_s: float, limit_m: float
+) -> list[str]:
+    """Ids of the obstacles nearer than ``limit_m`` to ``start_enu`` at ``depart_s``.
+
+    No plan from that start can keep them at d_s: a lower-priority UAV already that close is
+    not planned around (the swarm would freeze) but left to react, as before the horizon.
+    """
+    start = np.asarray(start_enu, dtype=np.float64)
+    out = []
+    for o in obstacles:
+        if depart_s <= o.until_s and math.dist(o.position_at(depart_s), start) < limit_m:
+            out.append(o.uav_id)
+    return out

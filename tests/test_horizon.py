@@ -1,0 +1,110 @@
+"""The reaction horizon: which lower-priority flights count, placed in time, limited to now + H."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from agent.horizon import (
+    CommitLog,
+    align_shift,
+    close_at_departure,
+    horizon_mission_s,
+    reaction_obstacles,
+)
+from agent.messages import PlanCommit
+from agent.round import commit_trajectory
+from planners.safety import check_trajectory, min_separation
+from planners.scene import Channel, Geofence, Scene, Trajectory
+
+SCENE = Scene(
+    threats=(), channels=(Channel("top", ((700.0, 200.0), (700.0, 500.0))),),
+    geofence=Geofence((), max_altitude_m=120.0), safe_distance_m=20.0, cruise_altitude_m=30.0,
+    speed_m_s=10.0,
+)
+
+
+def commit(uav: str, epoch: int, revision: int, points: list[tuple[float, float]],
+           depart_s: float = 0.0, priority: int = 1) -> PlanCommit:
+    return PlanCommit(epoch, uav, revision, priority, "top",
+                      tuple((x, y, 30.0) for x, y in points), 10.0, depart_s)
+
+
+def test_latest_commit_counts_and_the_old_one_only_while_the_new_is_young() -> None:
+    log = CommitLog()
+    old = commit("uav2", 1, 3, [(0.0, 0.0), (500.0, 0.0)])
+    log.record(old, seen_s=10.0)
+    assert log.flying("uav2", 11.0, 2.0) == (old,)
+    new = commit("uav2", 2, 0, [(100.0, 0.0), (500.0, 50.0)])
+    log.record(new, seen_s=20.0)
+    assert log.flying("uav2", 21.0, 2.0) == (old, new)  # may not have uploaded it yet
+    assert log.flying("uav2", 22.5, 2.0) == (new,)  # it has had the horizon to react
+    # A newer revision of the same epoch replaces it but does not restart the horizon: the
+    # member left the old epoch's plan with its first upload.
+    rev = commit("uav2", 2, 1, [(120.0, 0.0), (500.0, 60.0)])
+    log.record(rev, seen_s=21.5)
+    assert log.flying("uav2", 21.6, 2.0) == (old, rev)
+    assert log.flying("uav2", 22.1, 2.0) == (rev,)
+    log.record(commit("uav2", 2, 0, [(0.0, 0.0), (1.0, 1.0)]), seen_s=23.0)  # stale: ignored
+    assert log.flying("uav2", 23.0, 2.0) == (rev,)
+    assert log.flying("uav9", 23.0, 2.0) == ()
+
+
+def test_only_recent_epochs_are_kept() -> None:
+    log = CommitLog(keep_epochs=2)
+    for e in range(1, 6):
+        log.record(commit("uav3", e, 0, [(e, 0.0), (500.0, 0.0)]), seen_s=float(e))
+    assert [c.epoch for c in log.flying("uav3", 5.0, 10.0)] == [4, 5]
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(0.0, 1.0), st.floats(-50.0, 200.0), st.floats(-8.0, 8.0))
+def test_alignment_puts_the_plan_where_the_uav_was_seen(frac: float, at_s: float,
+                                                        off_m: float) -> None:
+    """Seen at a point of its plan (or a few metres beside it) at ``at_s``: the shifted plan is
+    there then, to within the offset."""
+    traj = commit_trajectory(commit("uav2", 1, 0, [(0.0, 0.0), (300.0, 0.0), (300.0, 400.0)],
+                                    depart_s=17.0))
+    along = frac * traj.length_m
+    on = np.array([min(along, 300.0), max(0.0, along - 300.0)])
+    normal = np.array([0.0, 1.0]) if along <= 300.0 else np.array([1.0, 0.0])
+    seen = (*(on + off_m * normal), 30.0)
+    shift = align_shift(traj, seen, at_s)
+    moved = commit_trajectory(commit("uav2", 1, 0, [(0.0, 0.0), (300.0, 0.0), (300.0, 400.0)],
+                                     depart_s=17.0), shift)
+    assert math.dist(moved.position_at(at_s)[:2], seen[:2]) <= abs(off_m) + 1e-6
+
+
+def test_reaction_obstacles_exist_only_up_to_the_horizon() -> None:
+    """A lower-priority UAV crossing my path 30 s from now matters with H = 40 s, not with
+    H = 20 s; before ``from_s`` nothing counts, and gone by then it is left out."""
+    mine = Trajectory("uav1", np.array([[0.0, 0.0, 30.0], [600.0, 0.0, 30.0]]), speed_m_s=10.0)
+    crossing = commit("uav2", 1, 0, [(300.0, -300.0), (300.0, 300.0)])  # at (300, 0) at 30 s
+    long = reaction_obstacles([(crossing, 0.0)], from_s=0.0, until_s=40.0)
+    short = reaction_obstacles([(crossing, 0.0)], from_s=0.0, until_s=20.0)
+    assert [o.until_s for o in long] == [40.0]
+    assert [v.kind for v in check_trajectory(SCENE, mine, None, long)] == ["separation"]
+    assert check_trajectory(SCENE, mine, None, short) == ()
+    assert min_separation(mine, short[0])[1] <= 20.0
+    # Shifted 25 s later on the current clock: the crossing is at 55 s, beyond H = 40 s.
+    assert check_trajectory(SCENE, mine, None,
+                            reaction_obstacles([(crossing, 25.0)], 0.0, 40.0)) == ()
+    assert reaction_obstacles([(crossing, 0.0)], from_s=40.0, until_s=40.0) == []
+    clipped = reaction_obstacles([(crossing, 0.0)], from_s=10.0, until_s=40.0)[0]
+    assert clipped.depart_s == 10.0 and clipped.until_s == 40.0
+
+
+def test_too_close_at_departure_names_the_uav() -> None:
+    near = reaction_obstacles([(commit("uav3", 1, 0, [(10.0, 5.0), (400.0, 5.0)]), 0.0),
+                               (commit("uav4", 1, 0, [(0.0, 80.0), (400.0, 80.0)]), 0.0)],
+                              from_s=0.0, until_s=30.0)
+    assert close_at_departure(near, (0.0, 0.0, 30.0), 0.0, 20.0) == ["uav3"]
+    assert close_at_departure(near, (0.0, 0.0, 30.0), 31.0, 20.0) == []  # gone by then
+
+
+def test_horizon_in_mission_seconds() -> None:
+    assert horizon_mission_s(2.0, 5.0, 1.5) == 11.5
+    assert horizon_mission_s(0.0, 5.0, 1.5) == 1.5
