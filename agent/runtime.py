@@ -701,10 +701,15 @@ class Agent:
         home = vehicle.state.home
         limits = UploadLimits(max_speed_m_s=self.mission.agent.vehicle_max_speed_m_s,
                               acceptance_radius_m=self.mission.agent.acceptance_radius_m)
-        obstacles = self._gate_obstacles(rnd, self._check_from(traj.depart_s))
+        from_s = self._check_from(traj.depart_s)
+        obstacles = self._gate_obstacles(rnd, from_s)
         # The whole trajectory is checked; what is flown leaves out its start, where the
         # vehicle is already (in flight it may be a little past it, and turning back to it
-        # would stop the vehicle in front of its followers).
+        # would stop the vehicle in front of its followers). Separation counts from when the
+        # check starts (``from_s``: the own departure, or now), and for what is flown from its
+        # first item's time: until then the vehicle flies the plan's first leg, which the
+        # whole trajectory's check covers (a phantom hold at the first item refused every
+        # plan of a UAV following another closer than d_s plus the lead).
         vs = vehicle.state
         cruising = vs.in_air and vs.relative_altitude_m >= (
             self.mission.scene.cruise_altitude_m - _ALT_TOLERANCE_M)
@@ -715,7 +720,8 @@ class Agent:
             gate = check_mission(
                 self.mission.scene, candidate, channel if candidate is traj else None, obstacles,
                 self.mission.origin, home_amsl_m=home.alt if home is not None else None,
-                limits=limits,
+                limits=limits, separation_from_s=max(from_s, candidate.depart_s)
+                if candidate is not traj else from_s,
             )
             findings += [str(f) for f in gate.findings]
             if gate.passed:

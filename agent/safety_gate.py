@@ -37,6 +37,7 @@ from agent.mission_items import (
     items_to_enu,
     trajectory_to_items,
 )
+from agent.round import clip_from
 from planners.safety import check_trajectory
 from planners.scene import Channel, Scene, Trajectory
 
@@ -183,6 +184,7 @@ def check_mission(
     *,
     home_amsl_m: float | None = None,
     limits: UploadLimits = UploadLimits(),
+    separation_from_s: float | None = None,
 ) -> GateResult:
     """Check ``trajectory`` as the mission it becomes; approve it only if nothing is wrong.
 
@@ -195,6 +197,12 @@ def check_mission(
         origin: the mission origin.
         home_amsl_m: the vehicle's home altitude [m AMSL]; defaults to ``origin.alt``.
         limits: the vehicle's limits.
+        separation_from_s: check separation only from this time on (None: all time), both
+            sides clipped there (``agent.round.clip_from``). For an in-flight mission whose
+            first item lies ahead of the vehicle, or a plan whose departure has passed: before
+            that time the vehicle is elsewhere (on its way to the first item, or flying its
+            previous mission), and a clipped obstacle would be compared with a past position,
+            a phantom conflict.
 
     Returns:
         The verdict; ``result.approved()`` is what ``Vehicle.upload`` takes.
@@ -205,9 +213,15 @@ def check_mission(
         finding = GateFinding("nonfinite", "trajectory has NaN or infinite waypoints or speed")
         return GateResult(uav_id=uav_id, findings=(finding,), mission=None)
     others = [t for t in committed_and_ghosts if t.uav_id != uav_id]
-    findings = [
-        GateFinding(v.kind, v.detail) for v in check_trajectory(scene, trajectory, channel, others)
-    ]
+    if separation_from_s is None:
+        violations = check_trajectory(scene, trajectory, channel, others)
+    else:
+        t0 = separation_from_s
+        violations = check_trajectory(scene, trajectory, channel, []) + tuple(
+            v for v in check_trajectory(scene, clip_from(trajectory, t0), None,
+                                        [clip_from(o, t0) for o in others if o.until_s >= t0])
+            if v.kind == "separation")
+    findings = [GateFinding(v.kind, v.detail) for v in violations]
     items = as_transmitted(
         trajectory_to_items(
             trajectory, origin, home_amsl_m=home_m, acceptance_radius_m=limits.acceptance_radius_m

@@ -68,6 +68,11 @@ class PlannerParams:
     cost (the exact check afterwards still covers all of them) [m]."""
     attempts: int = 3
     """Replans with a fresh seed (and all peers in the cost) before reporting infeasible."""
+    min_leg_m: float = 5.0
+    """Interior waypoints closer than this to the previous one or to the target are dropped
+    (when the result still passes the exact check): a vehicle passes a waypoint within its
+    acceptance radius, and one that reaches a bunch of them before the target at speed stops
+    only a braking distance past the target [m]."""
 
     def __post_init__(self) -> None:
         for name in ("particles", "iterations", "waypoints", "attempts"):

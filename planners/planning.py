@@ -243,6 +243,29 @@ def _trajectory(task: UavTask, scene: Scene, x: FloatArray) -> Trajectory:
     return Trajectory(task.uav_id, wp, speed_m_s=scene.speed_m_s, depart_s=task.depart_s)
 
 
+def _merge_short_legs(traj: Trajectory, min_leg_m: float) -> Trajectory:
+    """``traj`` without interior waypoints closer than ``min_leg_m`` to the previously kept one
+    or to the target (start and target stay); ``traj`` itself when none is that close.
+
+    The polish and the snapping can leave waypoints bunched centimetres apart just before the
+    target; the vehicle then counts them all reached inside its acceptance radius, at cruise
+    speed, ends its mission there and stops a braking distance (about 10 m at 10 m/s) past the
+    target, towards a neighbour's slot (seen in ``sim``: 19.7 m flown, d_s 20 m).
+    """
+    wp = traj.waypoints
+    keep = [0]
+    for i in range(1, len(wp) - 1):
+        if float(np.hypot(*(wp[i, :2] - wp[keep[-1], :2]))) >= min_leg_m:
+            keep.append(i)
+    while len(keep) > 1 and float(np.hypot(*(wp[keep[-1], :2] - wp[-1, :2]))) < min_leg_m:
+        keep.pop()
+    keep.append(len(wp) - 1)
+    if len(keep) == len(wp):
+        return traj
+    return Trajectory(traj.uav_id, wp[keep], speed_m_s=traj.speed_m_s, depart_s=traj.depart_s,
+                      until_s=traj.until_s)
+
+
 def plan_own(
     scene: Scene,
     task: UavTask,
@@ -276,6 +299,9 @@ def plan_own(
                            relevance_m=params.relevance_m if attempt == 0 else None)
         x = _search(model, task, channel, scene, params, rng, optimiser)
         traj = _trajectory(task, scene, x)
+        lean = _merge_short_legs(traj, params.min_leg_m)
+        if lean is not traj and not check_trajectory(scene, lean, channel, others):
+            return PlanResult(task.uav_id, lean, (), time.perf_counter() - t0)
         violations = check_trajectory(scene, traj, channel, others)
         if not violations:
             return PlanResult(task.uav_id, traj, (), time.perf_counter() - t0)

@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 
 from agent.errors import UnsafeMission
 from agent.mission_items import GeoPoint, as_transmitted, trajectory_to_items
+from agent.round import clip_from
 from agent.safety_gate import ApprovedMission, GateResult, UploadLimits, check_mission
 from planners.scene import Channel, Geofence, Scene, Threat, Trajectory
 
@@ -106,3 +107,39 @@ def test_an_approved_mission_cannot_be_forged() -> None:
     items = as_transmitted(trajectory_to_items(_traj(), ORIGIN))
     with pytest.raises(TypeError, match="safety_gate"):
         ApprovedMission(uav_id="uav1", items=items, trajectory=_traj(), home_amsl_m=488.0)
+
+
+@pytest.mark.parametrize("ghost_speed_m_s", [10.0, 9.0])
+def test_following_a_ghost_the_in_flight_mission_is_checked_from_its_first_item_on(
+        ghost_speed_m_s: float) -> None:
+    """The refusal loop of issue 4: following a ghost 28 m ahead (> d_s, < d_s + margin), the
+    in-flight mission from 1.5 s ahead used to be compared, before its first item's time, as
+    if it waited there, 13 m behind the ghost: refused every 0.5 s. From its first item's time
+    on, it is what is flown; a ghost that really slows down is still refused."""
+    lane = [(0.0, -300.0, 30.0), (1200.0, -300.0, 30.0)]
+    mine = _traj(lane)
+    ghost = Trajectory("uav2", np.array([(28.0, -300.0, 30.0), (1228.0, -300.0, 30.0)]),
+                       speed_m_s=ghost_speed_m_s)
+    flown = clip_from(mine, 1.5)
+    old = check_mission(SCENE, flown, None, [ghost], ORIGIN)
+    windowed = check_mission(SCENE, flown, None, [ghost], ORIGIN, separation_from_s=1.5)
+    whole = check_mission(SCENE, mine, None, [ghost], ORIGIN, separation_from_s=0.0)
+    assert "separation" in _kinds(old)
+    if ghost_speed_m_s == 10.0:
+        assert windowed.passed and whole.passed
+        assert windowed.approved().items == as_transmitted(trajectory_to_items(flown, ORIGIN))
+    else:  # 1 m/s slower: 8 m closer after 8 s, in the window
+        assert _kinds(windowed) == {"separation"} and _kinds(whole) == {"separation"}
+
+
+def test_separation_window_keeps_the_other_checks_on_the_whole_plan() -> None:
+    """A plan through the threat is refused whatever the window; a ghost that was close only
+    before the window is not."""
+    through = _traj([(0.0, 0.0, 30.0), (1400.0, 0.0, 30.0)])
+    assert "threat" in _kinds(check_mission(SCENE, through, None, [], ORIGIN,
+                                            separation_from_s=100.0))
+    crossing = Trajectory("uav2", np.array([(0.0, 60.0, 30.0), (0.0, -600.0, 30.0)]),
+                          speed_m_s=10.0)  # over my start at t = 6 s
+    mine = Trajectory("uav1", np.array(OVER_THE_TOP), speed_m_s=10.0, depart_s=10.0)
+    assert "separation" in _kinds(check_mission(SCENE, mine, TOP, [crossing], ORIGIN))
+    assert check_mission(SCENE, mine, TOP, [crossing], ORIGIN, separation_from_s=9.0).passed

@@ -100,12 +100,10 @@ def test_join_mid_flight(tmp_path: Path) -> None:
     assert_safe_and_arrived(rep, out)
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="known, reported on issue 4: the thawed agent is rank 0 and replans against ghosts "
-    "only; it can cut into a lower-priority UAV that cannot escape in time (19.3 m flown, d_s 20)",
-)
 def test_freeze_and_thaw_rejoins_cleanly(tmp_path: Path) -> None:
+    """The frozen agent's autopilot flies on; the others ghost it. Thawed, it is rank 0 again:
+    it must not replan from its stale pre-freeze telemetry, and its new plan keeps d_s from
+    what the lower-priority UAVs fly until they have reacted (the reaction horizon)."""
     code, rep, out = run_sim(tmp_path, "--freeze", "uav1@3", "--thaw", "uav1@7")
     assert code == 0, out
     assert_safe_and_arrived(rep, out)
