@@ -80,6 +80,12 @@ induction, once the agents of rank < k have made their last commit, the rank-k a
 at most once more and then never again. Agent k replans at most once per commit of a
 higher-priority agent: R_k <= sum_{j<k} (R_j + 1), i.e. at most 2**k - 1 times, finite; in
 practice far fewer, since only conflicting commits count and replans are folded.
+
+In flight, a plan also keeps clear of what the lower-priority members are flying *now*, up to a
+reaction horizon (``agent.horizon``; the runtime supplies those obstacles). That reads
+lower-priority commits made before the plan started, as a snapshot; it never makes anyone
+replan, so the trigger relation above (higher -> lower only) and with it the bound are
+unchanged, and no plan depends on a commit that depends on it.
 """
 
 from __future__ import annotations

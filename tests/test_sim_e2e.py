@@ -14,7 +14,11 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+import pymap3d
 import pytest
+
+from agent.config import load_mission
 
 ROOT = Path(__file__).resolve().parent.parent
 MISSION = ROOT / "mission_configs" / "paper-4uav.yaml"
@@ -63,6 +67,16 @@ def assert_safe_and_arrived(rep: dict[str, Any], output: str) -> None:
     assert digests and all(len(d) == 1 for d in digests.values()), digests
 
 
+def flown_enu(track: Path, uav: str) -> np.ndarray:
+    """Ground truth of one UAV: rows (t_s, east, north) [s, m] about the mission origin."""
+    o = load_mission(MISSION).origin
+    rows = [r.split(",") for r in track.read_text().splitlines()[1:]]
+    mine = np.array([[float(t), float(la), float(lo), float(al)] for t, u, la, lo, al in rows
+                     if u == uav])
+    e, n, _ = pymap3d.geodetic2enu(mine[:, 1], mine[:, 2], mine[:, 3], o.lat, o.lon, o.alt)
+    return np.column_stack((mine[:, 0], e, n))
+
+
 def test_paper_scene_four_uavs_with_skewed_clocks(tmp_path: Path) -> None:
     """Two agents' wall clocks are off by seconds: plans are relative to each announcement's
     receipt, so the swarm still flies in step."""
@@ -109,6 +123,16 @@ def test_freeze_and_thaw_rejoins_cleanly(tmp_path: Path) -> None:
     assert_safe_and_arrived(rep, out)
     lost = [r for r in rep["summary"]["replans"] if r["fault"] == "freeze"]
     assert lost and all(r["detection_s"] is not None for r in lost), lost
+    # Thawed, uav1 noticed the pause and plans only from where its vehicle really was (its
+    # queued telemetry was 190 m stale once, and the plan flew it back into uav2).
+    ev1 = [e for e in rep["events"] if e["observer"] == "uav1"]
+    resumed = [e["t_s"] for e in ev1 if e["kind"] == "resumed"]
+    assert resumed, [e["kind"] for e in ev1]
+    track = flown_enu(tmp_path / "track.csv", "uav1")
+    for plan in (e for e in ev1 if e["kind"] == "plan" and e["t_s"] > resumed[0]):
+        near = track[(track[:, 0] > plan["t_s"] - 10.0) & (track[:, 0] < plan["t_s"] + 20.0)]
+        gap_m = np.hypot(*(near[:, 1:3] - plan["waypoints_enu"][0][:2]).T).min()
+        assert gap_m < 30.0, (plan["t_s"], plan["waypoints_enu"][0], gap_m)
     finals = {u: e["final_epoch"] for u, e in rep["uavs"].items()}
     if len(set(finals.values())) != 1:
         # Known, reported on issue 4: after a freeze longer than the lease, the Zenoh mesh can
