@@ -21,7 +21,7 @@ shifts and the peers' latest States in.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -36,6 +36,7 @@ __all__ = [
     "align_shift",
     "close_at_departure",
     "horizon_mission_s",
+    "lasting_commits",
     "reaction_obstacles",
 ]
 
@@ -76,6 +77,37 @@ class CommitLog:
         if len(epochs) >= 2 and young:
             return (per[epochs[-2]], newest)
         return (newest,)
+
+
+def lasting_commits(
+    members: Sequence[str],
+    me: str,
+    round_commits: Mapping[str, PlanCommit],
+    latest: Mapping[str, PlanCommit],
+) -> list[PlanCommit]:
+    """The commits a member plans against for all time (not only up to a horizon).
+
+    Every higher-priority member's commit of this round (its latest older one until it
+    commits; its newest if that is from a later epoch: it moved on without this UAV), and every
+    non-member's latest commit: a ghost (lost, its autopilot may fly on) or a live UAV in another
+    epoch (a partial mesh), neither of which plans around this epoch's members.
+
+    Args:
+        members: the epoch's members in priority order; ``me`` among them.
+        round_commits: this round's latest commit per higher-priority member.
+        latest: the latest commit heard from every UAV (any epoch).
+    """
+    higher = members[: list(members).index(me)]
+    out = []
+    for uav in higher:
+        c = round_commits.get(uav) or latest.get(uav)
+        newest = latest.get(uav)
+        if c is not None and newest is not None and newest.epoch > c.epoch:
+            c = newest
+        if c is not None:
+            out.append(c)
+    out += [c for uav, c in latest.items() if uav not in members and uav != me]
+    return out
 
 
 def horizon_mission_s(reaction_horizon_s: float, speedup: float, lead_s: float) -> float:

@@ -25,7 +25,11 @@ is compared between agents, so skewed system clocks are harmless.
 
 Ghosts: a lost member's last commit stays an obstacle for every later plan (including its hold
 at the target afterwards: its autopilot may still be flying it), until it is back as a member of
-an epoch this agent adopted (a rejoined UAV keeps flying that plan until then).
+an epoch this agent adopted (a rejoined UAV keeps flying that plan until then). The same holds
+for a live UAV that is not a member of this agent's epoch (after a freeze the Zenoh mesh can stay
+partial: it plans in another epoch, without this epoch's members): its latest commit is an
+obstacle for all time, and a new commit of it that crosses the own plan makes this agent replan
+(one-way: it does not see this epoch's commits as constraints).
 
 Reaction horizon (:mod:`agent.horizon`): a plan also keeps d_s from what every lower-priority
 member is flying now (its latest commit, and while that is young the one before), up to
@@ -93,6 +97,7 @@ from agent.horizon import (
     align_shift,
     close_at_departure,
     horizon_mission_s,
+    lasting_commits,
     reaction_obstacles,
 )
 from agent.membership import Membership, MembershipEvent
@@ -381,6 +386,10 @@ class Agent:
                 return
             self.last_commit[msg.uav] = msg
             self.commit_log.record(msg, now)
+            if self._non_member_conflicts(msg):
+                log.info("%s: %s (not in this epoch) committed across the own plan: replanning",
+                         self.me, msg.uav)
+                self._force_replan = True
             if self.status in _READY:
                 self._act(self.machine.notify_commit(msg, now))
                 self._round_changed.set()
@@ -488,16 +497,23 @@ class Agent:
         return max(now, depart_s) if self._speed_m_s() > 1.0 else now
 
     def _obstacles_all(self, rnd: PlanningRound) -> list[Trajectory]:
-        out: list[Trajectory] = []
+        """Higher-priority commits, and the latest commit of every non-member: a ghost, or a
+        live UAV in another epoch (a partial mesh after a freeze: it does not plan around
+        this epoch's members, so they keep clear of it for all time)."""
         current = {c.uav: c for c in rnd.constraints()}
-        for uav in rnd.higher:
-            c = current.get(uav) or self.last_commit.get(uav)
-            if c is not None:
-                out.append(commit_trajectory(c, self._commit_shift(c)))
-        for uav, c in self.ghosts.items():
-            if uav not in rnd.members and uav != self.me:
-                out.append(commit_trajectory(c, self._commit_shift(c)))
-        return out
+        return [commit_trajectory(c, self._commit_shift(c))
+                for c in lasting_commits(rnd.members, self.me, current, self.last_commit)]
+
+    def _non_member_conflicts(self, commit: PlanCommit) -> bool:
+        """Whether a non-member's new commit comes within d_s of the own plan (it will not
+        replan around this UAV, so this UAV must replan around it)."""
+        cur, own = self.machine.current, self.own
+        if cur is None or own is None or commit.uav in cur.members or self.status not in _READY:
+            return False
+        theirs = commit_trajectory(commit, self._commit_shift(commit))
+        from_s = max(self._plan_now(), own.depart_s)
+        d_m, _ = min_separation(clip_from(own, from_s), clip_from(theirs, from_s))
+        return d_m < self.mission.scene.safe_distance_m
 
     def _commit_shift(self, c: PlanCommit) -> float:
         """Shift of a commit's times onto the current plan clock [mission s].

@@ -13,6 +13,7 @@ from agent.horizon import (
     align_shift,
     close_at_departure,
     horizon_mission_s,
+    lasting_commits,
     reaction_obstacles,
 )
 from agent.messages import PlanCommit
@@ -108,3 +109,24 @@ def test_too_close_at_departure_names_the_uav() -> None:
 def test_horizon_in_mission_seconds() -> None:
     assert horizon_mission_s(2.0, 5.0, 1.5) == 11.5
     assert horizon_mission_s(0.0, 5.0, 1.5) == 1.5
+
+
+def test_lasting_obstacles_are_higher_members_and_every_non_member() -> None:
+    """uav2 plans against uav1 (its newest: it moved on to epoch 4 without uav2), against uav3
+    (not in this epoch: a partial mesh) and the ghost uav5; not against itself or lower uav4."""
+    members = ("uav1", "uav2", "uav4")
+    round_commits = {"uav1": commit("uav1", 3, 0, [(0.0, 0.0), (9.0, 9.0)], priority=0)}
+    latest = {
+        "uav1": commit("uav1", 4, 0, [(1.0, 0.0), (9.0, 9.0)], priority=0),
+        "uav2": commit("uav2", 3, 0, [(2.0, 0.0), (9.0, 9.0)]),
+        "uav3": commit("uav3", 2, 5, [(3.0, 0.0), (9.0, 9.0)]),
+        "uav4": commit("uav4", 3, 0, [(4.0, 0.0), (9.0, 9.0)], priority=2),
+        "uav5": commit("uav5", 1, 0, [(5.0, 0.0), (9.0, 9.0)]),
+    }
+    got = lasting_commits(members, "uav2", round_commits, latest)
+    assert [(c.uav, c.epoch) for c in got] == [("uav1", 4), ("uav3", 2), ("uav5", 1)]
+    # The round's commit counts while it is the newest; before any, the latest older one.
+    latest["uav1"] = round_commits["uav1"]
+    assert lasting_commits(members, "uav2", round_commits, latest)[0] is round_commits["uav1"]
+    assert lasting_commits(members, "uav2", {}, latest)[0] is latest["uav1"]
+    assert [c.uav for c in lasting_commits(members, "uav1", {}, latest)] == ["uav3", "uav5"]
