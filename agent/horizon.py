@@ -35,6 +35,7 @@ __all__ = [
     "CommitLog",
     "align_shift",
     "close_at_departure",
+    "escape_obstacles",
     "horizon_mission_s",
     "lasting_commits",
     "reaction_obstacles",
@@ -175,3 +176,18 @@ def close_at_departure(
         if depart_s <= o.until_s and math.dist(o.position_at(depart_s), start) < limit_m:
             out.append(o.uav_id)
     return out
+
+
+def escape_obstacles(
+    obstacles: Sequence[Trajectory], too_close: Iterable[str], open_s: float
+) -> list[Trajectory]:
+    """The obstacles for an escape plan: those in ``too_close`` only from ``open_s`` on.
+
+    A UAV already within d_s of a higher-priority plan or a ghost at its departure has no
+    legal plan, and flying on (its old plan) keeps converging. The escape plan must keep d_s
+    from them from ``open_s`` (a few seconds after departure) on, and from where they will be
+    then even before (``clip_from`` holds them there), so it turns away from their path at
+    once; until ``open_s`` the distance is what it is.
+    """
+    ids = set(too_close)
+    return [clip_from(o, open_s) if o.uav_id in ids else o for o in obstacles]

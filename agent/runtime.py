@@ -38,8 +38,13 @@ that long a lower-priority member may need to react to this plan (commit wait, i
 upload, the lead). The safety gate checks the same set. A lower-priority UAV already too close
 at departure is left out (event ``horizon_relaxed``), and when the whole set makes planning
 infeasible the plan is made without it (as before the horizon, same event), so the swarm never
-freezes. Commits on the plan clock of an epoch this agent never adopted (it was frozen or cut
-off then) are placed in time from the member's latest State.
+freezes. A UAV already within d_s of a higher-priority plan or a non-member at departure (no
+legal plan exists; its old one keeps converging) makes an escape plan instead: d_s from them
+only from ``_ESCAPE_SEPARATIONS`` d_s of flight on, and away from where they will be then (event
+``escape``; the gate checks the same). Commits on the plan clock of an epoch this agent never
+adopted (it was frozen or cut off then) are placed in time from the member's latest State, and
+so are the lower-priority flights of peers seen moving (a vehicle lagging its schedule flies the
+same path later).
 
 Termination with the horizon. What makes an agent replan is unchanged: a conflicting commit of a
 *higher*-priority member of the epoch (or its own deviation); lower-priority commits never
@@ -96,6 +101,7 @@ from agent.horizon import (
     CommitLog,
     align_shift,
     close_at_departure,
+    escape_obstacles,
     horizon_mission_s,
     lasting_commits,
     reaction_obstacles,
@@ -155,6 +161,8 @@ _LEAD_S = 1.5
 _REPLAN_AHEAD_S = 0.3
 """A replan in flight starts where the vehicle will be this long from now [s, wall]."""
 _ARRIVED_M = 5.0
+_ESCAPE_SEPARATIONS = 2.0
+"""An escape plan must be d_s clear of what it escapes after flying this many d_s [1]."""
 _RESUME_GAP_S = 1.0
 """A pause of the event loop longer than this means the process was stopped [s, wall]."""
 _RESUME_SETTLE_S = 1.0
@@ -207,6 +215,8 @@ class Agent:
         """Recent commits per peer and epoch: what lower-priority members may be flying."""
         self._reaction: tuple[int, int, tuple[Trajectory, ...]] | None = None
         """(epoch, revision, lower-priority flights) the own latest plan was made against."""
+        self._escape: tuple[int, int, tuple[str, ...], float] | None = None
+        """(epoch, revision, uavs, open_s) of an escape plan (see ``escape_obstacles``)."""
         self._settle_until_s = -math.inf
         self._last_tick_s: float | None = None
         self.go_received = False
@@ -534,6 +544,21 @@ class Agent:
             * self.clock.speedup
         return align_shift(commit_trajectory(c), peer.state.position_enu, seen_plan_s)
 
+    def _flight_shift(self, c: PlanCommit) -> float:
+        """Like ``_commit_shift``, but for a peer seen moving, from where its latest State puts
+        it on the commit: a vehicle that lags its schedule (late upload, slow start) flies the
+        same path later than the commit says, and that is what it will fly until it reacts."""
+        peer, cur = self.peers.get(c.uav), self.machine.current
+        if peer is None or cur is None or not peer.state.vehicle_link_up \
+                or math.hypot(*peer.state.velocity_enu[:2]) <= 1.0 \
+                or self._proto_now() - peer.received_s > 1.0:
+            return self._commit_shift(c)
+        seen_plan_s = (peer.received_s - self.machine.plan_starts_s[cur.epoch]) \
+            * self.clock.speedup
+        base = self._commit_shift(c)
+        return base + align_shift(commit_trajectory(c, base), peer.state.position_enu,
+                                  seen_plan_s)
+
     def _reaction_set(self, rnd: PlanningRound, from_s: float) -> list[Trajectory]:
         """What the lower-priority members fly while they react to a plan started now, as
         obstacles from ``from_s`` up to now + the reaction horizon (module docs)."""
@@ -543,7 +568,7 @@ class Agent:
         horizon_s = horizon_mission_s(a.reaction_horizon_s, self.clock.speedup, _LEAD_S)
         now = self._proto_now()
         flights = [
-            (c, self._commit_shift(c))
+            (c, self._flight_shift(c))
             for uav in rnd.members[rnd.rank + 1:]
             for c in self.commit_log.flying(uav, now, a.reaction_horizon_s)
         ]
@@ -555,8 +580,11 @@ class Agent:
         flights the own latest plan was made against."""
         out = self._obstacles(rnd, from_s)
         own = rnd.own
-        if (self._reaction is not None and own is not None
-                and self._reaction[:2] == (rnd.epoch, own.revision)):
+        if own is None:
+            return out
+        if self._escape is not None and self._escape[:2] == (rnd.epoch, own.revision):
+            out = escape_obstacles(out, self._escape[2], self._escape[3])
+        if self._reaction is not None and self._reaction[:2] == (rnd.epoch, own.revision):
             out += [clip_from(t, from_s) for t in self._reaction[2] if t.until_s > from_s]
         return out
 
@@ -677,6 +705,18 @@ class Agent:
             lower = []
             result = await asyncio.to_thread(
                 plan_own, scene, task, channel, others, self.mission.planner, seed)
+        escape = sorted(set(close_at_departure(
+            others, (*start, scene.cruise_altitude_m), depart_s, scene.safe_distance_m)))
+        open_s = depart_s + _ESCAPE_SEPARATIONS * scene.safe_distance_m / scene.speed_m_s
+        if result.trajectory is None and escape:
+            # Already inside d_s of a plan that will not move for this UAV: open the distance.
+            log.warning("%s: within d_s of %s at departure: escape plan", self.me, escape)
+            self.events.emit("escape", epoch=rnd.epoch, uavs=escape, open_s=round(open_s, 3))
+            result = await asyncio.to_thread(
+                plan_own, scene, task, channel,
+                [*escape_obstacles(others, escape, open_s), *lower], self.mission.planner, seed)
+        else:
+            escape = []
         plan_time_s = time.perf_counter() - t0
         if result.trajectory is None:
             reasons = "; ".join(f"{v.kind}: {v.detail}" for v in result.violations)
@@ -687,6 +727,7 @@ class Agent:
         self._commit(rnd, decision, result.trajectory, plan_time_s)
         assert rnd.own is not None
         self._reaction = (rnd.epoch, rnd.own.revision, tuple(lower))
+        self._escape = (rnd.epoch, rnd.own.revision, tuple(escape), open_s)
         # Higher-priority commits that arrived while planning were not in ``others``.
         own = rnd.own
         if own is not None and any(self._conflicts(own, c) for c in rnd.constraints()):

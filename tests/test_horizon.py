@@ -12,14 +12,17 @@ from agent.horizon import (
     CommitLog,
     align_shift,
     close_at_departure,
+    escape_obstacles,
     horizon_mission_s,
     lasting_commits,
     reaction_obstacles,
 )
 from agent.messages import PlanCommit
 from agent.round import commit_trajectory
+from planners.params import PlannerParams
+from planners.planning import plan_own
 from planners.safety import check_trajectory, min_separation
-from planners.scene import Channel, Geofence, Scene, Trajectory
+from planners.scene import Channel, Geofence, Scene, Trajectory, UavTask
 
 SCENE = Scene(
     threats=(), channels=(Channel("top", ((700.0, 200.0), (700.0, 500.0))),),
@@ -130,3 +133,27 @@ def test_lasting_obstacles_are_higher_members_and_every_non_member() -> None:
     assert lasting_commits(members, "uav2", round_commits, latest)[0] is round_commits["uav1"]
     assert lasting_commits(members, "uav2", {}, latest)[0] is latest["uav1"]
     assert [c.uav for c in lasting_commits(members, "uav1", {}, latest)] == ["uav3", "uav5"]
+
+
+def test_an_escape_plan_opens_the_distance_to_a_plan_already_too_close() -> None:
+    """A higher-priority UAV flies beside this one, 12 m off (d_s 20 m): no legal plan. The
+    escape plan keeps d_s from it from open_s on and turns away from its path at once."""
+    beside = commit_trajectory(commit("uav1", 1, 0, [(0.0, 12.0), (700.0, 12.0)], priority=0))
+    task = UavTask("uav2", (0.0, 0.0), (600.0, -40.0))
+    params = PlannerParams(particles=30, iterations=80)
+    assert not plan_own(SCENE, task, None, [beside], params, seed=1).feasible
+    assert close_at_departure([beside], (0.0, 0.0, 30.0), 0.0, 20.0) == ["uav1"]
+    open_s = 2.0 * 20.0 / 10.0
+    relaxed = escape_obstacles([beside], ["uav1"], open_s)
+    res = plan_own(SCENE, task, None, relaxed, params, seed=1)
+    assert res.feasible and res.trajectory is not None
+    t = res.trajectory
+    later = Trajectory("uav1", beside.waypoints, speed_m_s=10.0)
+    assert min_separation(t, later)[0] < 20.0  # inside d_s only before open_s
+    from_open = [min(np.linalg.norm(t.position_at(x) - later.position_at(x)) for x in
+                     np.linspace(open_s, 80.0, 800))]
+    assert from_open[0] >= 20.0 - 1e-6
+    d = [float(np.linalg.norm(t.position_at(x) - later.position_at(x)))
+         for x in np.linspace(0.0, open_s, 9)]
+    assert d[-1] > d[0] and min(d) >= 12.0 - 1e-6  # it opens the distance from the start
+    assert escape_obstacles([beside], ["uav9"], open_s) == [beside]
