@@ -29,12 +29,14 @@ import numpy as np
 from agent.messages import PlanCommit
 from agent.round import clip_from, commit_trajectory
 from planners.geometry import point_segment_distance
+from planners.safety import min_separation
 from planners.scene import Trajectory
 
 __all__ = [
     "CommitLog",
     "align_shift",
     "close_at_departure",
+    "commits_conflict",
     "escape_obstacles",
     "horizon_mission_s",
     "lasting_commits",
@@ -191,3 +193,16 @@ def escape_obstacles(
     """
     ids = set(too_close)
     return [clip_from(o, open_s) if o.uav_id in ids else o for o in obstacles]
+
+
+def commits_conflict(own: PlanCommit, other: PlanCommit, safe_distance_m: float) -> bool:
+    """Whether two commits of one epoch come within d_s, from the later departure on.
+
+    Before its departure a UAV flies its previous plan; it does not sit at this one's start.
+    Compared over all time, a peer that had passed that start earlier was a phantom conflict
+    (a needless replan, once after arrival, that flew a UAV 18 m from another).
+    """
+    t0_s = max(own.depart_s, other.depart_s)
+    d_m, _ = min_separation(clip_from(commit_trajectory(own), t0_s),
+                            clip_from(commit_trajectory(other), t0_s))
+    return d_m < safe_distance_m

@@ -101,6 +101,7 @@ from agent.horizon import (
     CommitLog,
     align_shift,
     close_at_departure,
+    commits_conflict,
     escape_obstacles,
     horizon_mission_s,
     lasting_commits,
@@ -490,8 +491,7 @@ class Agent:
             self._plan_round(adopt.round, decision), name=f"plan-e{ann.epoch}")
 
     def _conflicts(self, own: PlanCommit, other: PlanCommit) -> bool:
-        d_m, _ = min_separation(commit_trajectory(own), commit_trajectory(other))
-        return d_m < self.mission.scene.safe_distance_m
+        return commits_conflict(own, other, self.mission.scene.safe_distance_m)
 
     # ------------------------------------------------------------------ planning
 
@@ -612,6 +612,8 @@ class Agent:
                 timeout: float | None = None
                 if uploaded_rev is None or rnd.own is None or uploaded_rev != rnd.own.revision:
                     timeout = max(0.0, min(_POLL_S * 4, until_start_s))
+                if self._force_replan:
+                    timeout = 0.0  # now, not at the next unrelated message
                 with contextlib.suppress(TimeoutError):
                     async with asyncio.timeout(timeout):
                         await self._round_changed.wait()

@@ -12,6 +12,7 @@ from agent.horizon import (
     CommitLog,
     align_shift,
     close_at_departure,
+    commits_conflict,
     escape_obstacles,
     horizon_mission_s,
     lasting_commits,
@@ -157,3 +158,13 @@ def test_an_escape_plan_opens_the_distance_to_a_plan_already_too_close() -> None
          for x in np.linspace(0.0, open_s, 9)]
     assert d[-1] > d[0] and min(d) >= 12.0 - 1e-6  # it opens the distance from the start
     assert escape_obstacles([beside], ["uav9"], open_s) == [beside]
+
+
+def test_commits_conflict_only_after_both_departed() -> None:
+    """uav1 passed uav2's new start 5 s before uav2 departs from it: no conflict (uav2 was
+    elsewhere then, on its previous plan); the same pass after uav2's departure conflicts."""
+    mine = commit("uav2", 3, 2, [(100.0, 0.0), (100.0, 300.0)], depart_s=20.0)
+    passed = commit("uav1", 3, 1, [(0.0, 0.0), (400.0, 0.0)], depart_s=5.0, priority=0)
+    assert not commits_conflict(mine, passed, 20.0)
+    later = commit("uav1", 3, 1, [(0.0, 5.0), (400.0, 5.0)], depart_s=10.0, priority=0)
+    assert commits_conflict(mine, later, 20.0)  # at (100, 5) at 20 s, where uav2 leaves
