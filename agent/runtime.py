@@ -24,7 +24,40 @@ announcement, counted in mission seconds (``speedup`` times faster in ``sim``). 
 is compared between agents, so skewed system clocks are harmless.
 
 Ghosts: a lost member's last commit stays an obstacle for every later plan (including its hold
-at the target afterwards: its autopilot may still be flying it), until it comes back.
+at the target afterwards: its autopilot may still be flying it), until it is back as a member of
+an epoch this agent adopted (a rejoined UAV keeps flying that plan until then). The same holds
+for a live UAV that is not a member of this agent's epoch (after a freeze the Zenoh mesh can stay
+partial: it plans in another epoch, without this epoch's members): its latest commit is an
+obstacle for all time, and a new commit of it that crosses the own plan makes this agent replan
+(one-way: it does not see this epoch's commits as constraints).
+
+Reaction horizon (:mod:`agent.horizon`): a plan also keeps d_s from what every lower-priority
+member is flying now (its latest commit, and while that is young the one before), up to
+``now + H`` on the plan clock, H = ``agent.reaction_horizon_s`` x speedup + the in-flight lead:
+that long a lower-priority member may need to react to this plan (commit wait, its replan, the
+upload, the lead). The safety gate checks the same set. A lower-priority UAV already too close
+at departure is left out (event ``horizon_relaxed``), and when the whole set makes planning
+infeasible the plan is made without it (as before the horizon, same event), so the swarm never
+freezes. A UAV already within d_s of a higher-priority plan or a non-member at departure (no
+legal plan exists; its old one keeps converging) makes an escape plan instead: d_s from them
+only from ``_ESCAPE_SEPARATIONS`` d_s of flight on, and away from where they will be then (event
+``escape``; the gate checks the same). Commits on the plan clock of an epoch this agent never
+adopted (it was frozen or cut off then) are placed in time from the member's latest State, and
+so are the lower-priority flights of peers seen moving (a vehicle lagging its schedule flies the
+same path later).
+
+Termination with the horizon. What makes an agent replan is unchanged: a conflicting commit of a
+*higher*-priority member of the epoch (or its own deviation); lower-priority commits never
+trigger a replan, they are only read, as a snapshot, when a plan starts. So the bound of
+:mod:`agent.epoch` (rank 0 commits once per trigger, R_k <= sum_{j<k} (R_j + 1)) still holds,
+and the dependency order stays acyclic in time: a plan depends on higher-priority commits of
+this epoch and on lower-priority commits made *before* it started (the lower ones' new commits
+in this epoch depend on it, and are made afterwards). A lower-priority member that then finds a
+conflict replans, as before, at most once per higher-priority commit.
+
+Resume: a process that was stopped (SIGSTOP, a long GC pause) sees stale telemetry for a moment
+(MAVSDK delivers the queued samples first): for ``_RESUME_SETTLE_S`` after a gap, and while the
+vehicle link is down, it neither checks deviation nor replans from its own position.
 
 Deviation: off or behind its own plan by more than ``agent.deviation_margin_m``, the agent
 replans from where it will be and commits a new revision; lower-priority members whose plans
@@ -70,6 +103,16 @@ from agent.epoch import (
 )
 from agent.errors import VehicleError
 from agent.events import EventLog
+from agent.horizon import (
+    CommitLog,
+    align_shift,
+    close_at_departure,
+    commits_conflict,
+    escape_obstacles,
+    horizon_mission_s,
+    lasting_commits,
+    reaction_obstacles,
+)
 from agent.membership import Membership, MembershipEvent
 from agent.messages import (
     AllocationDigest,
@@ -130,6 +173,12 @@ _POSITION_STALE_S = 1.0
 """A position sample older than this says nothing about deviation [s, wall] (PX4 sends 50 Hz)."""
 _HEAL_COOLDOWN_S = 10.0
 """Shortest time between two reopenings of the Zenoh session [s, protocol clock]."""
+_ESCAPE_SEPARATIONS = 2.0
+"""An escape plan must be d_s clear of what it escapes after flying this many d_s [1]."""
+_RESUME_GAP_S = 1.0
+"""A pause of the event loop longer than this means the process was stopped [s, wall]."""
+_RESUME_SETTLE_S = 1.0
+"""After such a pause, own telemetry is not trusted for this long [s, wall]."""
 
 
 @dataclass(frozen=True)
@@ -176,6 +225,14 @@ class Agent:
         self.peers: dict[str, _Peer] = {}
         self.last_commit: dict[str, PlanCommit] = {}
         self.ghosts: dict[str, PlanCommit] = {}
+        self.commit_log = CommitLog()
+        """Recent commits per peer and epoch: what lower-priority members may be flying."""
+        self._reaction: tuple[int, int, tuple[Trajectory, ...]] | None = None
+        """(epoch, revision, lower-priority flights) the own latest plan was made against."""
+        self._escape: tuple[int, int, tuple[str, ...], float] | None = None
+        """(epoch, revision, uavs, open_s) of an escape plan (see ``escape_obstacles``)."""
+        self._settle_until_s = -math.inf
+        self._last_tick_s: float | None = None
         self.go_received = False
         self.launched = False
         self.started_s = self._proto_now()
@@ -308,8 +365,7 @@ class Agent:
             self._joined_s[event.uav] = self._proto_now()
         if event.kind == "loss" and event.uav in self.last_commit:
             self.ghosts[event.uav] = self.last_commit[event.uav]
-        elif event.kind == "join":
-            self.ghosts.pop(event.uav, None)
+        # A join keeps the ghost: the UAV flies that plan until it is a member (see _adopt).
         if event.kind == "loss":
             self.peers.pop(event.uav, None)
         self._feed_live()
@@ -432,6 +488,11 @@ class Agent:
             if newer and not any(isinstance(a, Drop) for a in actions):
                 # a late or replayed (stale-epoch) commit must not become the peer's obstacle
                 self.last_commit[msg.uav] = msg
+                self.commit_log.record(msg, now)
+                if self._non_member_conflicts(msg):
+                    log.info("%s: %s (not in this epoch) committed across the own plan: "
+                             "replanning", self.me, msg.uav)
+                    self._force_replan = True
             if self.status in _READY:
                 self._act(actions)
                 self._round_changed.set()
@@ -509,6 +570,8 @@ class Agent:
 
     def _adopt(self, adopt: Adopt) -> None:
         ann = adopt.announce
+        for uav in ann.members:
+            self.ghosts.pop(uav, None)  # a member again: its commits count from now on
         decision = decide(self.mission, ann)
         self.decision = decision
         self.digest = decision.digest
@@ -528,8 +591,7 @@ class Agent:
             self._plan_round(adopt.round, decision), name=f"plan-e{ann.epoch}")
 
     def _conflicts(self, own: PlanCommit, other: PlanCommit) -> bool:
-        d_m, _ = min_separation(commit_trajectory(own), commit_trajectory(other))
-        return d_m < self.mission.scene.safe_distance_m
+        return commits_conflict(own, other, self.mission.scene.safe_distance_m)
 
     # ------------------------------------------------------------------ planning
 
@@ -545,19 +607,85 @@ class Agent:
         return max(now, depart_s) if self._speed_m_s() > 1.0 else now
 
     def _obstacles_all(self, rnd: PlanningRound) -> list[Trajectory]:
-        out: list[Trajectory] = []
+        """Higher-priority commits, and the latest commit of every non-member: a ghost, or a
+        live UAV in another epoch (a partial mesh after a freeze: it does not plan around
+        this epoch's members, so they keep clear of it for all time)."""
         current = {c.uav: c for c in rnd.constraints()}
-        for uav in rnd.higher:
-            c = current.get(uav) or self.last_commit.get(uav)
-            if c is not None:
-                shift = 0.0 if c.epoch == rnd.epoch else self._shift_to_current(c.epoch)
-                out.append(commit_trajectory(c, shift))
-        # Every other UAV with a known plan that is not in this round: the ghosts of lost
-        # members and UAVs that have (re)joined but are not in an epoch yet. Their latest
-        # commit counts: a ghost that is heard again (a partial mesh) flies its newer plan.
-        for uav, c in self.last_commit.items():
-            if uav not in rnd.members and uav != self.me:
-                out.append(commit_trajectory(c, self._shift_to_current(c.epoch)))
+        return [commit_trajectory(c, self._commit_shift(c))
+                for c in lasting_commits(rnd.members, self.me, current, self.last_commit)]
+
+    def _non_member_conflicts(self, commit: PlanCommit) -> bool:
+        """Whether a non-member's new commit comes within d_s of the own plan (it will not
+        replan around this UAV, so this UAV must replan around it)."""
+        cur, own = self.machine.current, self.own
+        if cur is None or own is None or commit.uav in cur.members or self.status not in _READY:
+            return False
+        theirs = commit_trajectory(commit, self._commit_shift(commit))
+        from_s = max(self._plan_now(), own.depart_s)
+        d_m, _ = min_separation(clip_from(own, from_s), clip_from(theirs, from_s))
+        return d_m < self.mission.scene.safe_distance_m
+
+    def _commit_shift(self, c: PlanCommit) -> float:
+        """Shift of a commit's times onto the current plan clock [mission s].
+
+        Exact for epochs this agent adopted; otherwise from where the UAV's latest State put
+        it on that plan (:func:`agent.horizon.align_shift`), or 0 without one.
+        """
+        cur = self.machine.current
+        if cur is None or c.epoch == cur.epoch:
+            return 0.0
+        offset = self.machine.plan_offset_s(c.epoch)
+        if offset is not None:
+            return offset * self.clock.speedup
+        peer = self.peers.get(c.uav)
+        if peer is None:
+            return 0.0
+        seen_plan_s = (peer.received_s - self.machine.plan_starts_s[cur.epoch]) \
+            * self.clock.speedup
+        return align_shift(commit_trajectory(c), peer.state.position_enu, seen_plan_s)
+
+    def _flight_shift(self, c: PlanCommit) -> float:
+        """Like ``_commit_shift``, but for a peer seen moving, from where its latest State puts
+        it on the commit: a vehicle that lags its schedule (late upload, slow start) flies the
+        same path later than the commit says, and that is what it will fly until it reacts."""
+        peer, cur = self.peers.get(c.uav), self.machine.current
+        if peer is None or cur is None or not peer.state.vehicle_link_up \
+                or math.hypot(*peer.state.velocity_enu[:2]) <= 1.0 \
+                or self._proto_now() - peer.received_s > 1.0:
+            return self._commit_shift(c)
+        seen_plan_s = (peer.received_s - self.machine.plan_starts_s[cur.epoch]) \
+            * self.clock.speedup
+        base = self._commit_shift(c)
+        return base + align_shift(commit_trajectory(c, base), peer.state.position_enu,
+                                  seen_plan_s)
+
+    def _reaction_set(self, rnd: PlanningRound, from_s: float) -> list[Trajectory]:
+        """What the lower-priority members fly while they react to a plan started now, as
+        obstacles from ``from_s`` up to now + the reaction horizon (module docs)."""
+        a = self.mission.agent
+        if a.reaction_horizon_s <= 0.0:
+            return []  # turned off: prioritised planning as before
+        horizon_s = horizon_mission_s(a.reaction_horizon_s, self.clock.speedup, _LEAD_S)
+        now = self._proto_now()
+        flights = [
+            (c, self._flight_shift(c))
+            for uav in rnd.members[rnd.rank + 1:]
+            for c in self.commit_log.flying(uav, now, a.reaction_horizon_s)
+        ]
+        until_s = max(self._plan_now(), 0.0) + horizon_s
+        return reaction_obstacles(flights, from_s, until_s)
+
+    def _gate_obstacles(self, rnd: PlanningRound, from_s: float) -> list[Trajectory]:
+        """What the safety gate checks: the planner's obstacles now, and the lower-priority
+        flights the own latest plan was made against."""
+        out = self._obstacles(rnd, from_s)
+        own = rnd.own
+        if own is None:
+            return out
+        if self._escape is not None and self._escape[:2] == (rnd.epoch, own.revision):
+            out = escape_obstacles(out, self._escape[2], self._escape[3])
+        if self._reaction is not None and self._reaction[:2] == (rnd.epoch, own.revision):
+            out += [clip_from(t, from_s) for t in self._reaction[2] if t.until_s > from_s]
         return out
 
     async def _plan_round(self, rnd: PlanningRound, decision: RoundDecision) -> None:
@@ -588,6 +716,8 @@ class Agent:
                 timeout: float | None = None
                 if uploaded_rev is None or rnd.own is None or uploaded_rev != rnd.own.revision:
                     timeout = max(0.0, min(_POLL_S * 4, until_start_s))
+                if self._force_replan:
+                    timeout = 0.0  # now, not at the next unrelated message
                 with contextlib.suppress(TimeoutError):
                     async with asyncio.timeout(timeout):
                         await self._round_changed.wait()
@@ -650,9 +780,19 @@ class Agent:
         v = self._velocity_enu(vs)
         return math.hypot(v[0], v[1])
 
+    def _own_telemetry_trusted(self) -> bool:
+        """False while the vehicle link is down or just after a resume (stale samples)."""
+        vs = self._vehicle.state if self._vehicle is not None else None
+        return vs is not None and vs.link_ok and self._proto_now() >= self._settle_until_s
+
     async def _plan_once(self, rnd: PlanningRound, decision: RoundDecision) -> None:
         scene = self.mission.scene
         first = rnd.own is None
+        if self._plan_now() >= 0.0 and not self._own_telemetry_trusted():
+            # A replan from a stale position would send the vehicle back to where it was.
+            self._force_replan = True
+            await asyncio.sleep(_REFUSED_RETRY_S)
+            return
         start, depart_s = self._departure(decision)
         self._force_replan = False
         target = decision.targets[self.me]
@@ -664,12 +804,40 @@ class Agent:
                                                    depart_s=depart_s), 0.0)
             return
         task = own_task(decision, self.me, start, depart_s)
-        others = self._obstacles(rnd, self._check_from(depart_s))
+        from_s = self._check_from(depart_s)
+        others = self._obstacles(rnd, from_s)
+        lower = self._reaction_set(rnd, from_s)
+        close = close_at_departure(lower, (*start, scene.cruise_altitude_m), depart_s,
+                                   scene.safe_distance_m)
+        if close:
+            self.events.emit("horizon_relaxed", epoch=rnd.epoch, uavs=sorted(set(close)),
+                             reason="too close at departure")
+            lower = [o for o in lower if o.uav_id not in close]
         seed = uav_seed(rnd.epoch * 1_000_003 + (0 if first else rnd.replans + 1),
                         self.me) % (2**63)
         t0 = time.perf_counter()
         result = await asyncio.to_thread(
-            plan_own, scene, task, channel, others, self.mission.planner, seed)
+            plan_own, scene, task, channel, [*others, *lower], self.mission.planner, seed)
+        if result.trajectory is None and lower:
+            log.info("%s: infeasible with the lower-priority flights; planning without them",
+                     self.me)
+            self.events.emit("horizon_relaxed", epoch=rnd.epoch,
+                             uavs=sorted({o.uav_id for o in lower}), reason="infeasible")
+            lower = []
+            result = await asyncio.to_thread(
+                plan_own, scene, task, channel, others, self.mission.planner, seed)
+        escape = sorted(set(close_at_departure(
+            others, (*start, scene.cruise_altitude_m), depart_s, scene.safe_distance_m)))
+        open_s = depart_s + _ESCAPE_SEPARATIONS * scene.safe_distance_m / scene.speed_m_s
+        if result.trajectory is None and escape:
+            # Already inside d_s of a plan that will not move for this UAV: open the distance.
+            log.warning("%s: within d_s of %s at departure: escape plan", self.me, escape)
+            self.events.emit("escape", epoch=rnd.epoch, uavs=escape, open_s=round(open_s, 3))
+            result = await asyncio.to_thread(
+                plan_own, scene, task, channel,
+                [*escape_obstacles(others, escape, open_s), *lower], self.mission.planner, seed)
+        else:
+            escape = []
         plan_time_s = time.perf_counter() - t0
         if result.trajectory is None:
             reasons = "; ".join(f"{v.kind}: {v.detail}" for v in result.violations)
@@ -678,6 +846,9 @@ class Agent:
             await asyncio.sleep(1.0)  # retried (the peers may have moved on) without spinning
             return
         self._commit(rnd, decision, result.trajectory, plan_time_s)
+        assert rnd.own is not None
+        self._reaction = (rnd.epoch, rnd.own.revision, tuple(lower))
+        self._escape = (rnd.epoch, rnd.own.revision, tuple(escape), open_s)
         # Higher-priority commits that arrived while planning were not in ``others``.
         own = rnd.own
         if own is not None and any(self._conflicts(own, c) for c in rnd.constraints()):
@@ -713,10 +884,15 @@ class Agent:
         home = vehicle.state.home
         limits = UploadLimits(max_speed_m_s=self.mission.agent.vehicle_max_speed_m_s,
                               acceptance_radius_m=self.mission.agent.acceptance_radius_m)
-        obstacles = self._obstacles(rnd, self._check_from(traj.depart_s))
+        from_s = self._check_from(traj.depart_s)
+        obstacles = self._gate_obstacles(rnd, from_s)
         # The whole trajectory is checked; what is flown leaves out its start, where the
         # vehicle is already (in flight it may be a little past it, and turning back to it
-        # would stop the vehicle in front of its followers).
+        # would stop the vehicle in front of its followers). Separation counts from when the
+        # check starts (``from_s``: the own departure, or now), and for what is flown from its
+        # first item's time: until then the vehicle flies the plan's first leg, which the
+        # whole trajectory's check covers (a phantom hold at the first item refused every
+        # plan of a UAV following another closer than d_s plus the lead).
         vs = vehicle.state
         cruising = vs.in_air and vs.relative_altitude_m >= (
             self.mission.scene.cruise_altitude_m - _ALT_TOLERANCE_M)
@@ -733,7 +909,8 @@ class Agent:
             gate = check_mission(
                 self.mission.scene, candidate, channel if candidate is traj else None, obstacles,
                 self.mission.origin, home_amsl_m=home.alt if home is not None else None,
-                limits=limits,
+                limits=limits, separation_from_s=max(from_s, candidate.depart_s)
+                if candidate is not traj else from_s,
             )
             findings += [str(f) for f in gate.findings]
             if gate.passed:
@@ -842,6 +1019,14 @@ class Agent:
         while not (vehicle.state.in_air and vehicle.state.relative_altitude_m >= cruise_m):
             await asyncio.sleep(_POLL_S)
 
+    def _note_resume(self) -> None:
+        """After a pause of the event loop (the process was stopped), distrust telemetry."""
+        now = self._proto_now()
+        if self._last_tick_s is not None and now - self._last_tick_s > _RESUME_GAP_S:
+            self._settle_until_s = now + _RESUME_SETTLE_S
+            self.events.emit("resumed", gap_s=round(now - self._last_tick_s, 3))
+        self._last_tick_s = now
+
     def _set_status(self, status: Status) -> None:
         """Change the status and tell the peers at once (it decides who plans in an epoch)."""
         if status != self.status:
@@ -874,7 +1059,7 @@ class Agent:
                 self._check_deviation(pos)  # not on a stale position while the link is down
 
     def _check_deviation(self, pos: tuple[float, float, float]) -> None:
-        if self.arrived or self.own is None:
+        if self.arrived or self.own is None or not self._own_telemetry_trusted():
             return
         now = self._proto_now()
         if now - self._last_deviation_s < _DEVIATION_COOLDOWN_S:
@@ -924,6 +1109,7 @@ class Agent:
     async def _tick(self) -> None:
         while True:
             await asyncio.sleep(_POLL_S)
+            self._note_resume()
             # The live set is fed on every tick, not only on events: a duplicated id that
             # resolves (one of two tokens goes) changes the participants without an event.
             self._feed_live()

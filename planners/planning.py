@@ -41,7 +41,6 @@ from planners.cost import CostModel
 from planners.fleet import priority_order, uav_seed
 from planners.geometry import (
     FloatArray,
-    TimedPolylines,
     min_distance_timed_batch,
     point_in_polygon,
     polyline_times,
@@ -105,7 +104,8 @@ def build_cost(
     peers = [o for o in others if o.uav_id != task.uav_id]
     if relevance_m is not None and peers:
         noms = _nominals(task, channel)
-        stacked = stack_timed([(o.waypoints, o.times()) for o in peers])
+        stacked = stack_timed([(o.waypoints, o.times()) for o in peers],
+                              until_s=[o.until_s for o in peers])
         paths = np.stack([np.column_stack((q, np.full(len(q), scene.cruise_altitude_m)))
                           for q in noms])
         times = polyline_times(np.stack(noms), scene.speed_m_s, task.depart_s)
@@ -119,7 +119,8 @@ def build_cost(
         threat_centers=np.array([t.center for t in scene.threats], dtype=np.float64).reshape(-1, 2),
         threat_radii_m=np.array([t.radius_m + params.threat_margin_m for t in scene.threats]),
         fence=np.array(fence, dtype=np.float64) if len(fence) >= 3 else None,
-        peers=stack_timed([(o.waypoints, o.times()) for o in peers]),
+        peers=stack_timed([(o.waypoints, o.times()) for o in peers],
+                          until_s=[o.until_s for o in peers]),
         separation_m=scene.safe_distance_m + params.separation_margin_m,
         altitude_m=scene.cruise_altitude_m,
         speed_m_s=scene.speed_m_s,
@@ -205,8 +206,7 @@ def _near_peers(model: CostModel, x: FloatArray, reach_m: float) -> CostModel:
     p3 = np.concatenate((p, np.full((1, p.shape[1], 1), model.altitude_m)), axis=2)
     d = min_distance_timed_batch(p3, times, model.peers)[0]
     keep = d < model.separation_m + reach_m
-    peers = TimedPolylines(model.peers.waypoints[keep], model.peers.times_s[keep])
-    return replace(model, peers=peers)
+    return replace(model, peers=model.peers.select(keep))
 
 
 def _search(model: CostModel, task: UavTask, channel: Channel | None, scene: Scene,
@@ -243,6 +243,29 @@ def _trajectory(task: UavTask, scene: Scene, x: FloatArray) -> Trajectory:
     return Trajectory(task.uav_id, wp, speed_m_s=scene.speed_m_s, depart_s=task.depart_s)
 
 
+def _merge_short_legs(traj: Trajectory, min_leg_m: float) -> Trajectory:
+    """``traj`` without interior waypoints closer than ``min_leg_m`` to the previously kept one
+    or to the target (start and target stay); ``traj`` itself when none is that close.
+
+    The polish and the snapping can leave waypoints bunched centimetres apart just before the
+    target; the vehicle then counts them all reached inside its acceptance radius, at cruise
+    speed, ends its mission there and stops a braking distance (about 10 m at 10 m/s) past the
+    target, towards a neighbour's slot (seen in ``sim``: 19.7 m flown, d_s 20 m).
+    """
+    wp = traj.waypoints
+    keep = [0]
+    for i in range(1, len(wp) - 1):
+        if float(np.hypot(*(wp[i, :2] - wp[keep[-1], :2]))) >= min_leg_m:
+            keep.append(i)
+    while len(keep) > 1 and float(np.hypot(*(wp[keep[-1], :2] - wp[-1, :2]))) < min_leg_m:
+        keep.pop()
+    keep.append(len(wp) - 1)
+    if len(keep) == len(wp):
+        return traj
+    return Trajectory(traj.uav_id, wp[keep], speed_m_s=traj.speed_m_s, depart_s=traj.depart_s,
+                      until_s=traj.until_s)
+
+
 def plan_own(
     scene: Scene,
     task: UavTask,
@@ -276,6 +299,9 @@ def plan_own(
                            relevance_m=params.relevance_m if attempt == 0 else None)
         x = _search(model, task, channel, scene, params, rng, optimiser)
         traj = _trajectory(task, scene, x)
+        lean = _merge_short_legs(traj, params.min_leg_m)
+        if lean is not traj and not check_trajectory(scene, lean, channel, others):
+            return PlanResult(task.uav_id, lean, (), time.perf_counter() - t0)
         violations = check_trajectory(scene, traj, channel, others)
         if not violations:
             return PlanResult(task.uav_id, traj, (), time.perf_counter() - t0)
@@ -304,15 +330,18 @@ def _unavoidable(
                                "outside the geofence's altitude band"))
     start = np.array([*task.start, scene.cruise_altitude_m])
     target = np.array([*task.target, scene.cruise_altitude_m])
+    # No path arrives before the straight line would; a peer limited in time (``until_s``)
+    # that is gone by then cannot be met at the target.
+    earliest_arrival_s = task.depart_s + float(np.linalg.norm(target - start)) / scene.speed_m_s
     for o in others:
         if o.uav_id == task.uav_id:
             continue
         d_start = float(np.linalg.norm(o.position_at(task.depart_s) - start))
-        if d_start < scene.safe_distance_m:
+        if d_start < scene.safe_distance_m and task.depart_s <= o.until_s:
             found.append(Violation("separation", f"{d_start:.2f} m from {o.uav_id} at the start "
                                    f"at departure (needs {scene.safe_distance_m:.1f} m)"))
         d_end = float(np.linalg.norm(o.waypoints[-1] - target))
-        if d_end < scene.safe_distance_m:
+        if d_end < scene.safe_distance_m and o.until_s >= earliest_arrival_s:
             found.append(Violation("separation", f"{o.uav_id} ends {d_end:.2f} m from the target "
                                    f"(needs {scene.safe_distance_m:.1f} m)"))
     return tuple(found)
