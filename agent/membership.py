@@ -19,6 +19,7 @@ import asyncio
 import logging
 import time
 from collections.abc import Callable, Iterable
+from collections.abc import Set as AbstractSet
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -26,7 +27,7 @@ from agent import keys
 from agent.bus import Bus, LivelinessChange
 from agent.keys import Topic
 
-__all__ = ["LiveSet", "Membership", "MembershipEvent"]
+__all__ = ["LiveSet", "Membership", "MembershipEvent", "unseen_announcers"]
 
 log = logging.getLogger("agent.membership")
 
@@ -172,3 +173,16 @@ class Membership:
         finally:
             token.undeclare()
             sub.close()
+
+
+def unseen_announcers(
+    announcers: Iterable[tuple[str, str]], live: AbstractSet[str], me: str
+) -> set[str]:
+    """Announcers that peers name in their State but whose token this agent does not see.
+
+    ``announcers`` holds ``(peer, epoch_announcer)`` from the peers' fresh States. A peer that
+    follows an epoch of an announcer this agent cannot see has a link that this agent lacks:
+    after a freeze both sides of one pair can lose each other for good (Zenoh dialled both
+    ways), which no lease or token ever reports.
+    """
+    return {a for peer, a in announcers if a and a != me and peer in live and a not in live}

@@ -113,7 +113,7 @@ from agent.horizon import (
     lasting_commits,
     reaction_obstacles,
 )
-from agent.membership import Membership, MembershipEvent
+from agent.membership import Membership, MembershipEvent, unseen_announcers
 from agent.messages import (
     AllocationDigest,
     Decoder,
@@ -251,6 +251,8 @@ class Agent:
         self._membership: Membership | None = None
         self._plan_task: asyncio.Task[None] | None = None
         self._joined_s: dict[str, float] = {}
+        self._excluded_s: float | None = None
+        """When an announcement without this UAV arrived, since the last epoch adopted."""
         """When each peer's token last appeared [s, protocol clock]."""
 
     # ------------------------------------------------------------------ clocks
@@ -385,7 +387,10 @@ class Agent:
         return sorted(silent)
 
     async def _heal(self, bus: Bus, membership: Membership) -> None:
-        """Reopen the Zenoh session when a peer's token is live but its State stopped coming.
+        """Reopen the Zenoh session when a peer's token is live but its State stopped coming,
+        when peers follow the epochs of an announcer whose token this agent does not see,
+        when this agent hears State from a UAV without a token, or when announcements keep
+        leaving this UAV out: each is a link that works one way only, or not at all.
 
         A token without traffic is a transport that Zenoh left half-open (seen after a peer was
         frozen for longer than the lease, see :meth:`agent.bus.Bus.reopen`): that peer and
@@ -398,6 +403,7 @@ class Agent:
         silent_s = 3 * a.lease_s + 5 / a.state_rate_hz
         period_s = 0.5
         last_check = baseline = last_heal = self._proto_now()
+        unseen_since: dict[str, float] = {}
         while True:
             await asyncio.sleep(period_s)
             now = self._proto_now()
@@ -405,12 +411,29 @@ class Agent:
                 baseline = now  # this process was stalled: give the peers time to be heard
             last_check = now
             silent = self._silent_peers(now - silent_s)
-            if not silent or now - last_heal < _HEAL_COOLDOWN_S or now - baseline < silent_s:
+            # The other way round: peers follow an announcer whose token is not seen here.
+            live = membership.live
+            fresh = [(u, p.state.epoch_announcer) for u, p in self.peers.items()
+                     if now - p.received_s <= silent_s]
+            unseen = unseen_announcers(fresh, live, self.me)
+            # ... or this agent hears a UAV whose token it does not see.
+            unseen |= {u for u, _ in fresh if u not in live and not self._duplicated(u)}
+            unseen_since = {u: unseen_since.get(u, now) for u in unseen}
+            unseen = {u for u, t in unseen_since.items() if now - t >= silent_s}
+            # ... or announcers keep leaving this UAV out (they do not see its token).
+            if self.status in _READY and self._excluded_s is not None \
+                    and now - self._excluded_s >= silent_s and not self._duplicated(self.me):
+                unseen.add(self.me)
+            if not (silent or unseen) or now - last_heal < _HEAL_COOLDOWN_S \
+                    or now - baseline < silent_s:
                 continue
             last_heal = now
-            log.warning("%s: no State from %s for %.1f s although live: reopening Zenoh",
-                        self.me, ", ".join(silent), silent_s)
-            self.events.emit("bus_reopened", silent=silent)
+            log.warning("%s: no State from %s, peers follow unseen %s, for %.1f s: "
+                        "reopening Zenoh", self.me, ", ".join(silent) or "-",
+                        ", ".join(sorted(unseen)) or "-", silent_s)
+            self.events.emit("bus_reopened", silent=silent, unseen=sorted(unseen))
+            unseen_since.clear()
+            self._excluded_s = None
             try:
                 await bus.reopen()
                 await membership.resync()
@@ -505,6 +528,8 @@ class Agent:
             return
         if isinstance(msg, EpochAnnounce):
             if msg.announcer != self.me:
+                if self.me not in msg.members and self._excluded_s is None:
+                    self._excluded_s = now  # the announcer may not see this UAV (see _heal)
                 self._act(self.machine.notify_announce(msg, now))
         elif isinstance(msg, AllocationDigest) and msg.uav != self.me:
             self._act(self.machine.notify_digest(msg, now))
@@ -570,6 +595,7 @@ class Agent:
 
     def _adopt(self, adopt: Adopt) -> None:
         ann = adopt.announce
+        self._excluded_s = None
         for uav in ann.members:
             self.ghosts.pop(uav, None)  # a member again: its commits count from now on
         decision = decide(self.mission, ann)

@@ -24,7 +24,7 @@ import pytest
 from agent import keys
 from agent.bus import Bus, BusConfig, BusError, LivelinessChange, Subscription, new_instance_id
 from agent.keys import Topic
-from agent.membership import LiveSet, Membership, MembershipEvent
+from agent.membership import LiveSet, Membership, MembershipEvent, unseen_announcers
 from agent.messages import Decoder, State, Status, encode
 
 MISSION = "bus-test"
@@ -390,3 +390,12 @@ def test_retain_turns_tokens_missing_from_a_fresh_query_into_losses() -> None:
     assert [(e.kind, e.uav, e.t_s) for e in events] == [("loss", "uav3", 5.0)]
     assert live.live == {"uav1", "uav2"} and not live.duplicates
     assert live.retain(present, 6.0) == []
+
+
+def test_unseen_announcers_are_named_by_live_peers_only() -> None:
+    live = {"uav2", "uav3", "uav4"}
+    fresh = [("uav2", "uav1"), ("uav3", "uav1"), ("uav4", "uav2"), ("uav9", "uav7"),
+             ("uav3", ""), ("uav2", "uav4")]
+    assert unseen_announcers(fresh, live, "uav4") == {"uav1"}
+    assert unseen_announcers(fresh, live | {"uav1"}, "uav4") == set()
+    assert unseen_announcers([("uav2", "uav1")], live, "uav1") == set()  # that is me
