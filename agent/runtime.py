@@ -39,7 +39,7 @@ import dataclasses
 import logging
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -119,6 +119,8 @@ _LEAD_S = 1.5
 _REPLAN_AHEAD_S = 0.3
 """A replan in flight starts where the vehicle will be this long from now [s, wall]."""
 _ARRIVED_M = 5.0
+_PEER_STATES_WAIT_S = 1.0
+"""Longest wait at the launch for a State from every live peer (is the swarm flying?) [s]."""
 
 
 @dataclass(frozen=True)
@@ -175,6 +177,8 @@ class Agent:
         self._force_replan = False
         self._last_deviation_s = -math.inf
         self._round_changed = asyncio.Event()
+        self._launch_inputs = asyncio.Event()
+        """Set by what can make the launch due: a token, a peer's State, a go."""
         self._seq = 0
         self._bus: Bus | None = None
         self._vehicle: Vehicle | None = None
@@ -252,9 +256,11 @@ class Agent:
                     async with asyncio.TaskGroup() as tg:
                         # Pings come from this loop: a stuck loop stops them, systemd restarts.
                         tg.create_task(notifier.run_watchdog(), name="watchdog")
+                        # Subscribed before the token is out: the peers answer the token with
+                        # their State at once, and Zenoh only sends to subscribers it knows.
+                        tg.create_task(self._receive(bus), name="receive")
                         tg.create_task(membership.run(), name="membership")
                         tg.create_task(self._notify_ready(membership, notifier), name="ready")
-                        tg.create_task(self._receive(bus), name="receive")
                         tg.create_task(self._publish_state(bus), name="state")
                         tg.create_task(self._lifecycle(vehicle), name="lifecycle")
                         tg.create_task(self._tick(), name="tick")
@@ -291,6 +297,11 @@ class Agent:
             self.ghosts.pop(event.uav, None)
         if event.kind == "loss":
             self.peers.pop(event.uav, None)
+        if event.kind == "join" and event.uav != self.me and self.status is not Status.STARTING:
+            # The joiner decides from the peers' States whether the swarm is flying (it joins
+            # from the ground) or not (it waits for the launch): tell it now, not in a period.
+            self._publish(keys.Topic.STATE, self._state_message())
+        self._launch_inputs.set()
         self._feed_live()
 
     def _participants(self) -> set[str]:
@@ -323,6 +334,7 @@ class Agent:
             if not self.go_received:
                 self.go_received = True
                 self.events.emit("go_received")
+                self._launch_inputs.set()
             return
         if isinstance(msg, State):
             if msg.uav == self.me:
@@ -330,6 +342,8 @@ class Agent:
                     self.events.emit("duplicate_id", uav=msg.uav)
                 return
             was_ready = msg.uav in self._participants()
+            if msg.uav not in self.peers:
+                self._launch_inputs.set()
             self.peers[msg.uav] = _Peer(msg, now)
             if self.status in _READY:
                 self._act(self.machine.notify_state(msg, now))
@@ -654,8 +668,11 @@ class Agent:
         the ground (status ``joining``): its first plan departs after the estimated climb and
         its first upload arms it, so the swarm plans around it within a round.
         """
-        while not self._launch_due():
-            await asyncio.sleep(_POLL_S)
+        await self._wait_launch_inputs(self._launch_due, math.inf)
+        # Whether the swarm has left is in the peers' States: wait for every live peer's (they
+        # answer this UAV's token at once), so a joiner never climbs alone and holds for a
+        # launch that has long happened; a silent peer costs at most _PEER_STATES_WAIT_S.
+        await self._wait_launch_inputs(self._peer_states_known, _PEER_STATES_WAIT_S)
         self.launched = True
         joining = self._swarm_flying()
         self.events.emit("go", joining=joining)
@@ -667,6 +684,20 @@ class Agent:
             self._set_status(Status.HOLDING)
         self._feed_live()
         await self._fly(vehicle)
+
+    async def _wait_launch_inputs(self, done: Callable[[], bool], timeout_s: float) -> None:
+        """Until ``done()`` holds (checked at every launch input, at least every poll period)
+        or ``timeout_s`` has passed [s, wall]."""
+        deadline_s = time.monotonic() + timeout_s
+        while not done() and time.monotonic() < deadline_s:
+            self._launch_inputs.clear()
+            with contextlib.suppress(TimeoutError):
+                async with asyncio.timeout(min(_POLL_S, max(0.0, deadline_s - time.monotonic()))):
+                    await self._launch_inputs.wait()
+
+    def _peer_states_known(self) -> bool:
+        live = self._membership.live if self._membership is not None else frozenset()
+        return all(u in self.peers for u in live if u != self.me)
 
     def _swarm_flying(self) -> bool:
         return any(p.state.status in _READY - {Status.JOINING} for p in self.peers.values())
@@ -777,7 +808,11 @@ class Agent:
 
     async def _tick(self) -> None:
         while True:
-            await asyncio.sleep(_POLL_S)
+            # A pending announcement is polled when it falls due, not up to a period late (a
+            # deadline already past was polled and is waiting for something else: no spin).
+            due_s = self.machine.next_deadline_s() if self.status in _READY else None
+            wait_s = _POLL_S if due_s is None else due_s - self._proto_now() + 1e-3
+            await asyncio.sleep(wait_s if 0.0 < wait_s < _POLL_S else _POLL_S)
             if self.status in _READY:
                 self._act(self.machine.poll(self._proto_now()))
 
