@@ -102,6 +102,16 @@ _LAUNCHED = frozenset({Status.TAKING_OFF, *_READY})
 _COMMIT_WAIT_S = 2.0
 """Longest wait for higher-priority commits before uploading anyway [s, protocol clock]."""
 _POLL_S = 0.05
+_TICK_S = 0.1
+"""Epoch timers are polled this often (the machine asks >= 10 Hz; pending announcements are
+polled exactly when due, see ``_tick``) [s, wall]."""
+_IDLE_POLL_S = 0.25
+"""Poll period of what only time can change while nothing happens (the launch wait) [s]."""
+_IDLE_STATE_PERIOD_S = 1.0
+"""State period while idle (waiting, holding, arrived): nothing in it moves but the sequence
+number, every change of status goes out at once, and liveliness does not depend on it; 20 peers
+at the full rate cost every agent about 1 % of a core in decoding alone [s, wall]."""
+_IDLE = frozenset({Status.WAITING, Status.HOLDING, Status.ARRIVED})
 _DEVIATION_COOLDOWN_S = 3.0
 _ACCEL_M_S2 = 3.0
 """Horizontal acceleration assumed when a plan starts from a hover [m/s^2] (PX4 MPC_ACC_HOR)."""
@@ -686,13 +696,14 @@ class Agent:
         await self._fly(vehicle)
 
     async def _wait_launch_inputs(self, done: Callable[[], bool], timeout_s: float) -> None:
-        """Until ``done()`` holds (checked at every launch input, at least every poll period)
-        or ``timeout_s`` has passed [s, wall]."""
+        """Until ``done()`` holds (checked at every launch input, and every ``_IDLE_POLL_S`` for
+        the launch wait) or ``timeout_s`` has passed [s, wall]."""
         deadline_s = time.monotonic() + timeout_s
         while not done() and time.monotonic() < deadline_s:
             self._launch_inputs.clear()
             with contextlib.suppress(TimeoutError):
-                async with asyncio.timeout(min(_POLL_S, max(0.0, deadline_s - time.monotonic()))):
+                remaining_s = max(0.0, deadline_s - time.monotonic())
+                async with asyncio.timeout(min(_IDLE_POLL_S, remaining_s)):
                     await self._launch_inputs.wait()
 
     def _peer_states_known(self) -> bool:
@@ -786,7 +797,22 @@ class Agent:
         period_s = 1.0 / self.mission.agent.state_rate_hz
         while True:
             self._publish(keys.Topic.STATE, self._state_message())
-            await asyncio.sleep(period_s)
+            waited_s = 0.0
+            while True:  # idle: skip publications, but resume the full rate as soon as not
+                await asyncio.sleep(period_s)
+                waited_s += period_s
+                if not self._state_idle() or waited_s >= _IDLE_STATE_PERIOD_S - 1e-9:
+                    break
+
+    def _state_idle(self) -> bool:
+        """Waiting, holding or arrived, and no epoch adopted in the last few seconds."""
+        if self.status not in _IDLE:
+            return False
+        cur = self.machine.current
+        if cur is None:
+            return True
+        since_s = self._proto_now() - self.machine.plan_starts_s.get(cur.epoch, -math.inf)
+        return since_s > 3 * _IDLE_STATE_PERIOD_S
 
     def _state_message(self) -> State:
         vs = self._vehicle.state if self._vehicle is not None else VehicleState()
@@ -810,9 +836,10 @@ class Agent:
         while True:
             # A pending announcement is polled when it falls due, not up to a period late (a
             # deadline already past was polled and is waiting for something else: no spin).
+            period_s = _TICK_S if self.status in _READY else _IDLE_POLL_S
             due_s = self.machine.next_deadline_s() if self.status in _READY else None
-            wait_s = _POLL_S if due_s is None else due_s - self._proto_now() + 1e-3
-            await asyncio.sleep(wait_s if 0.0 < wait_s < _POLL_S else _POLL_S)
+            wait_s = period_s if due_s is None else due_s - self._proto_now() + 1e-3
+            await asyncio.sleep(wait_s if 0.0 < wait_s < period_s else period_s)
             if self.status in _READY:
                 self._act(self.machine.poll(self._proto_now()))
 

@@ -9,13 +9,14 @@ Runs the real ``swarmplan sim`` (vehicle simulators, agents, Zenoh, MAVSDK) and 
   to the last mission accepted) in the swarm, next to one process planning the whole fleet
   (``planners.framework.solve``, the "centralised framework") in this process.
 
-``python -m bench.swarm [--runs N] [--quick]``.
+``python -m bench.swarm [--runs N] [--quick] [--faults kill-agent,freeze,join] [--no-table4]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -45,7 +46,12 @@ def run_sim(mission: Path, *args: str, speedup: float, duration_s: float) -> dic
 
 
 def fault_latency(report: dict[str, Any], speedup: float) -> dict[str, float] | None:
-    """Worst survivor's fault -> mission accepted [wall s] and the median split of survivors."""
+    """Worst survivor's fault -> mission accepted [wall s] and the median split of survivors.
+
+    For a join the clock starts at the joiner's liveliness token (the first member_joined of it
+    that anyone logged: its vehicle is healthy by then), not at the launch of its processes;
+    that start-up (import, Zenoh, MAVSDK connect and health) is reported as ``startup_s``.
+    """
     rows = [r for r in report["summary"]["replans"] if r.get("total_s") is not None]
     if not rows:
         return None
@@ -53,34 +59,52 @@ def fault_latency(report: dict[str, Any], speedup: float) -> dict[str, float] | 
     for key in _SPLIT:
         values = [r[key] for r in rows if r.get(key) is not None]
         out[key] = statistics.median(values) / speedup if values else float("nan")
-    out["after_detection_s"] = out["total_s"] - out["detection_s"]
+    out["startup_s"] = 0.0
+    if rows[0]["fault"] == "join":
+        detections = [r["detection_s"] for r in rows if r.get("detection_s") is not None]
+        token_s = min(detections) / speedup
+        out["startup_s"] = token_s
+        out["total_s"] -= token_s
+        out["detection_s"] -= token_s
     return out
 
 
-def latency_table(runs: int) -> None:
-    faults = {
-        "kill-agent": ["--kill-agent", "uav2@25"],
-        "freeze": ["--freeze", "uav2@25"],
-        "join": ["--join", "uav5@25"],
-    }
+FAULTS = {
+    "kill-agent": ["--kill-agent", "uav2@25"],
+    "freeze": ["--freeze", "uav2@25"],
+    "join": ["--join", "uav5@25"],
+}
+TARGETS = {"kill-agent": "<= 1.0", "freeze": "<= 2.0", "join": "<= 1.5"}
+"""Issue 4: kill <= 1.0 s, freeze <= lease (1 s) + 1 s, join <= 1.5 s."""
+
+
+def latency_table(runs: int, faults: list[str]) -> None:
     print(f"\nReplanning latency, paper 4-UAV scene, speedup 1, median of {runs} runs [wall s]")
-    print(f"{'fault':<11} {'total':>7} {'after det.':>10} {'detect':>7} {'agree':>7} "
-          f"{'alloc':>7} {'plan':>7} {'upload':>7} {'runs ok':>8}")
-    for name, args in faults.items():
+    print(f"{'fault':<11} {'total':>7} {'target':>7} {'detect':>7} {'agree':>7} "
+          f"{'alloc':>7} {'plan':>7} {'upload':>7} {'min':>7} {'max':>7} {'runs ok':>8}")
+    for name in faults:
         results = []
         for _ in range(runs):
-            lat = fault_latency(run_sim(PAPER4, *args, speedup=1.0, duration_s=32.0), 1.0)
+            lat = fault_latency(run_sim(PAPER4, *FAULTS[name], speedup=1.0, duration_s=32.0), 1.0)
             if lat is not None:
                 results.append(lat)
         if not results:
             print(f"{name:<11} no replan measured")
             continue
         med = {k: statistics.median(r[k] for r in results) for k in results[0]}
-        print(f"{name:<11} {med['total_s']:7.3f} {med['after_detection_s']:10.3f} "
-              f"{med['detection_s']:7.3f} {med['epoch_s']:7.3f} {med['allocation_s']:7.3f} "
-              f"{med['planning_s']:7.3f} {med['upload_s']:7.3f} {len(results):>5}/{runs}")
-    print("join: 'total' includes starting the joiner's processes (import, Zenoh, MAVSDK "
-          "connect); 'after det.' starts when the swarm sees its token.")
+        totals = [r["total_s"] for r in results]
+        print(f"{name:<11} {med['total_s']:7.3f} {TARGETS[name]:>7} {med['detection_s']:7.3f} "
+              f"{med['epoch_s']:7.3f} {med['allocation_s']:7.3f} {med['planning_s']:7.3f} "
+              f"{med['upload_s']:7.3f} {min(totals):7.3f} {max(totals):7.3f} "
+              f"{len(results):>5}/{runs}")
+        if name == "join":
+            print(f"{'':<11} (the joiner's own start-up before its token, not counted: median "
+                  f"{med['startup_s']:.3f} s)")
+    print("total: fault (join: the joiner's token) -> every member's new mission accepted, worst "
+          "member; the split is the members' median per step: detect = the member sees the "
+          "token change, agree = until it adopts the new epoch (debounce and announcement), "
+          "plan = its own plan, upload = until its vehicle accepts the mission, which waits "
+          "for the epoch's plan start (start_in_s 0.5 s after the announcement).")
 
 
 def table4(runs: int) -> None:
@@ -128,11 +152,22 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=5)
     parser.add_argument("--quick", action="store_true", help="2 runs, latency only")
+    parser.add_argument("--faults", default=",".join(FAULTS),
+                        help=f"comma-separated subset of {', '.join(FAULTS)}")
+    parser.add_argument("--no-table4", action="store_true", help="latency only")
     args = parser.parse_args()
     runs = 2 if args.quick else args.runs
-    latency_table(runs)
-    if not args.quick:
+    faults = [f for f in args.faults.split(",") if f]
+    unknown = set(faults) - set(FAULTS)
+    if unknown:
+        parser.error(f"--faults: unknown {', '.join(sorted(unknown))}; use {', '.join(FAULTS)}")
+    print(f"load average (1/5/15 min) at the start: "
+          f"{' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    if faults:
+        latency_table(runs, faults)
+    if not (args.quick or args.no_table4):
         table4(max(1, runs // 2))
+    print(f"load average at the end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
 
 if __name__ == "__main__":
