@@ -12,9 +12,10 @@ from pathlib import Path
 
 from agent.bus import BusConfig, BusError
 from agent.clock import MissionClock
-from agent.config import MissionError, load_mission
+from agent.config import MissionError
 from agent.errors import ConnectFailed, VehicleError
 from agent.keys import InvalidIdError
+from agent.mission_load import load_mission_isolated
 
 __all__ = ["add_arguments", "run"]
 
@@ -45,7 +46,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 async def _main(args: argparse.Namespace) -> int:
     from agent.runtime import Agent, AgentOptions
 
-    mission = load_mission(args.mission)
+    mission = load_mission_isolated(args.mission)  # keeps pydantic out of this process
     bus = BusConfig(
         listen=tuple(args.listen), connect=tuple(args.connect), config_file=args.zenoh,
         multicast_scouting=True if args.multicast else (None if args.zenoh else False),

@@ -11,8 +11,6 @@ import json
 import sys
 from pathlib import Path
 
-from agent.mission_schema import json_schema
-
 __all__ = ["add_arguments", "run"]
 
 
@@ -24,6 +22,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Write the JSON Schema."""
+    from agent.mission_schema import json_schema  # pydantic: not at CLI start-up
+
     text = json.dumps(json_schema(), indent=2) + "\n"
     if args.out is None:
         sys.stdout.write(text)

@@ -22,14 +22,20 @@ import numpy as np
 import pymap3d
 import yaml
 from numpy.typing import ArrayLike, NDArray
-from pydantic import BaseModel, ValidationError
 
-from agent.mission_checks import Problem, check_mission, generate_channels, target_spacing_m
-from agent.mission_schema import MissionSpec
 from planners.allocation import AllocationParams
 from planners.fleet import target_slots
 from planners.params import PlannerParams
 from planners.scene import Channel, Geofence, Point2, Scene, Threat
+
+if typing.TYPE_CHECKING:
+    from pydantic import BaseModel
+
+    from agent.mission_schema import MissionSpec
+
+# pydantic and the schema are imported where a mission is validated, not with this module: the
+# onboard agent uses these types but validates in a child process (:mod:`agent.mission_load`)
+# and so never holds pydantic (about 13 MB of its resident memory).
 
 __all__ = [
     "AgentParams",
@@ -235,6 +241,10 @@ def _unwrap(tp: Any) -> Any:
 
 def _model_at(loc: Sequence[str | int]) -> type[BaseModel] | None:
     """The schema model that the mapping at ``loc`` is validated against."""
+    from pydantic import BaseModel
+
+    from agent.mission_schema import MissionSpec
+
     tp: Any = MissionSpec
     for part in loc:
         tp = _unwrap(tp)
@@ -290,6 +300,11 @@ def _with_line(text: str, node: yaml.Node | None, loc: Sequence[str | int]) -> s
 
 
 def _validate(data: Any, node: yaml.Node | None, source: str) -> MissionSpec:
+    from pydantic import ValidationError
+
+    from agent.mission_checks import Problem, check_mission
+    from agent.mission_schema import MissionSpec
+
     if not isinstance(data, dict):
         kind = "nothing" if data is None else type(data).__name__
         raise MissionError([f"{source}: the mission must be a YAML mapping of keys "
@@ -334,6 +349,8 @@ def load_mission(path: str | Path) -> Mission:
 
 def mission_from_spec(spec: MissionSpec) -> Mission:
     """Convert a validated (and checked) spec into domain objects."""
+    from agent.mission_checks import generate_channels, target_spacing_m
+
     channels = spec.channels if spec.channels is not None else generate_channels(spec)
     scene = Scene(
         threats=tuple(Threat(t.name, t.center, t.radius_m, t.value) for t in spec.threats),

@@ -65,6 +65,7 @@ from agent.epoch import (
 from agent.errors import VehicleError
 from agent.events import EventLog
 from agent.membership import Membership, MembershipEvent
+from agent.memory import release_free_memory
 from agent.messages import (
     AllocationDigest,
     Decoder,
@@ -112,6 +113,8 @@ _IDLE_STATE_PERIOD_S = 1.0
 number, every change of status goes out at once, and liveliness does not depend on it; 20 peers
 at the full rate cost every agent about 1 % of a core in decoding alone [s, wall]."""
 _IDLE = frozenset({Status.WAITING, Status.HOLDING, Status.ARRIVED})
+_TRIM_PERIOD_S = 30.0
+"""How often the heaps' free pages go back to the OS in flight (:mod:`agent.memory`) [s]."""
 _DEVIATION_COOLDOWN_S = 3.0
 _ACCEL_M_S2 = 3.0
 """Horizontal acceleration assumed when a plan starts from a hover [m/s^2] (PX4 MPC_ACC_HOR)."""
@@ -686,6 +689,7 @@ class Agent:
         self.launched = True
         joining = self._swarm_flying()
         self.events.emit("go", joining=joining)
+        release_free_memory()  # what the start-up freed
         await vehicle.wait_healthy(timeout_s=self.opts.healthy_timeout_s)
         if joining:
             self._set_status(Status.JOINING)
@@ -755,8 +759,12 @@ class Agent:
         link_up = True
         airborne = False
         cruise_m = self.mission.scene.cruise_altitude_m - _ALT_TOLERANCE_M
+        trimmed_s = time.monotonic()
         while True:
             await asyncio.sleep(0.2)
+            if time.monotonic() - trimmed_s >= _TRIM_PERIOD_S:
+                trimmed_s = time.monotonic()
+                release_free_memory()  # the planning rounds' arrays, freed but kept by malloc
             vs = vehicle.state
             if not airborne and vs.in_air and vs.relative_altitude_m >= cruise_m:
                 airborne = True

@@ -11,7 +11,8 @@ stays at about ten agents, every agent sees two membership changes (two epochs) 
 Every ``--interval`` s each agent's RSS, threads and open descriptors are read from ``/proc``
 (:mod:`bench.procstat`). After a warm-up (the first ``--warmup`` s of the run, covering launch,
 climb and the first epochs), per agent: RSS spread (max - min) / median (target <= 10 %),
-threads and descriptors at the end of the warm-up against their maximum and final values, and
+threads and descriptors at the end of the warm-up against their maximum and final values (up to
+the end of the flight: the sim's shutdown afterwards is not sampled as the agents' life), and
 descriptors compared only between samples with the same number of live agents (each peer link is
 a socket, so they follow the membership). From the report (ground truth): minimum flown
 separation (ghosts included), threat samples, every epoch's digests equal.
@@ -148,13 +149,19 @@ def print_report(w: Watched, minutes: float, warmup_s: float) -> bool:
         print("problems: " + "; ".join(other))
     start = min((x[0].wall_s for x in w.samples.values() if x), default=0.0)
     live = dict(w.live_counts)  # a sweep's samples carry its time
+    gos = [w.to_wall(str(e["observer"]), float(e["t_s"])) for e in w.events
+           if e.get("kind") == "go" and e.get("observer") in w.agents]
+    # The sim stops every process after the flight: those samples are not the agents' life.
+    flight_end = (min(gos) if gos else start) + minutes * 60
     print(f"\nper agent after a {warmup_s:g} s warm-up (RSS in MB: warm-up end / min / max / end)")
     print(f"{'uav':<6} {'lived s':>7} {'RSS warm':>8} {'min':>6} {'max':>6} {'end':>6} "
           f"{'spread':>7} {'threads w/max/end':>18} {'fds w/max/end':>14} {'fd growth':>9}")
     ok = bool(s.get("digests_agree")) and bool(s.get("separation_ok"))
     spreads: list[float] = []
     for uav in sorted(w.samples, key=lambda u: int("".join(c for c in u if c.isdigit()) or 0)):
-        st = stability(w.samples[uav], live, start + warmup_s)
+        samples = [x for x in w.samples[uav] if x.wall_s < flight_end]
+        warm_end = max(start + warmup_s, samples[0].wall_s + 30.0) if samples else start
+        st = stability(samples, live, warm_end)
         if st is None:
             print(f"{uav:<6} too short-lived after the warm-up")
             continue
