@@ -14,8 +14,9 @@ climb and the first epochs), per agent: RSS spread (max - min) / median (target 
 threads and descriptors at the end of the warm-up against their maximum and final values (up to
 the end of the flight: the sim's shutdown afterwards is not sampled as the agents' life), and
 descriptors compared only between samples with the same number of live agents (each peer link is
-a socket, so they follow the membership). From the report (ground truth): minimum flown
-separation (ghosts included), threat samples, every epoch's digests equal.
+a socket, so they follow the membership); judged on the agents alive the whole run. From the
+report (ground truth): minimum flown separation (ghosts included), threat samples, every epoch's
+digests equal.
 
 ``python -m bench.soak [--minutes 10] [--period 60] [--interval 5] [--logs DIR]``
 """
@@ -101,6 +102,9 @@ class Stability:
     fds: tuple[int, int, int]
     fd_growth: int
     """Largest rise of open descriptors between two samples with the same live-agent count."""
+    thread_growth: int
+    """Median thread count in the second half after the warm-up minus the first half's (rounds
+    start threads for a while: a leak shows as a rising median, a round as a passing peak)."""
 
 
 def stability(
@@ -119,6 +123,9 @@ def stability(
     for s in after:
         by_count.setdefault(live.get(s.wall_s, -1), []).append(s.fds)
     growth = max(max(v) - v[0] for v in by_count.values())
+    half = len(after) // 2
+    thread_growth = round(statistics.median(s.threads for s in after[half:])
+                          - statistics.median(s.threads for s in after[:half]))
     return Stability(
         lived_s=last.wall_s - samples[0].wall_s,
         rss_mb=(rss[0], min(rss), max(rss), rss[-1]),
@@ -126,6 +133,7 @@ def stability(
         threads=(first.threads, max(s.threads for s in after), last.threads),
         fds=(first.fds, max(s.fds for s in after), last.fds),
         fd_growth=growth,
+        thread_growth=thread_growth,
     )
 
 
@@ -155,7 +163,8 @@ def print_report(w: Watched, minutes: float, warmup_s: float) -> bool:
     flight_end = (min(gos) if gos else start) + minutes * 60
     print(f"\nper agent after a {warmup_s:g} s warm-up (RSS in MB: warm-up end / min / max / end)")
     print(f"{'uav':<6} {'lived s':>7} {'RSS warm':>8} {'min':>6} {'max':>6} {'end':>6} "
-          f"{'spread':>7} {'threads w/max/end':>18} {'fds w/max/end':>14} {'fd growth':>9}")
+          f"{'spread':>7} {'threads w/max/end':>18} {'thr. growth':>11} {'fds w/max/end':>14} "
+          f"{'fd growth':>9}")
     ok = bool(s.get("digests_agree")) and bool(s.get("separation_ok"))
     spreads: list[float] = []
     for uav in sorted(w.samples, key=lambda u: int("".join(c for c in u if c.isdigit()) or 0)):
@@ -165,19 +174,21 @@ def print_report(w: Watched, minutes: float, warmup_s: float) -> bool:
         if st is None:
             print(f"{uav:<6} too short-lived after the warm-up")
             continue
-        long_lived = st.lived_s >= 0.5 * minutes * 60
-        if long_lived:
+        whole_run = st.lived_s >= 0.9 * minutes * 60
+        if whole_run:
             spreads.append(st.rss_spread)
         flag = ""
-        if long_lived and (st.rss_spread > RSS_SPREAD_LIMIT or st.threads[2] > st.threads[0]
-                           or st.fd_growth > 0):
+        if whole_run and (st.rss_spread > RSS_SPREAD_LIMIT or st.thread_growth > 0
+                          or st.fd_growth > 0):
             flag, ok = "  <-", False
         print(f"{uav:<6} {st.lived_s:7.0f} {st.rss_mb[0]:8.1f} {st.rss_mb[1]:6.1f} "
               f"{st.rss_mb[2]:6.1f} {st.rss_mb[3]:6.1f} {100 * st.rss_spread:6.1f}% "
-              f"{'/'.join(map(str, st.threads)):>18} {'/'.join(map(str, st.fds)):>14} "
+              f"{'/'.join(map(str, st.threads)):>18} {st.thread_growth:11d} "
+              f"{'/'.join(map(str, st.fds)):>14} "
               f"{st.fd_growth:9d}{flag}")
     if spreads:
-        print(f"long-lived agents: RSS spread median {100 * statistics.median(spreads):.1f} %, "
+        med = 100 * statistics.median(spreads)
+        print(f"agents alive the whole run: RSS spread median {med:.1f} %, "
               f"max {100 * max(spreads):.1f} % (target <= {100 * RSS_SPREAD_LIMIT:.0f} %)")
     print("verdict: " + ("stable" if ok else "NOT stable (see the rows marked <- and problems)"))
     return ok

@@ -99,7 +99,8 @@ def watch_sim(
             raw = {u: [dataclasses.astuple(x) for x in xs] for u, xs in out.samples.items()}
             (logs / "samples.json").write_text(json.dumps(
                 {"fields": [f.name for f in dataclasses.fields(ProcSample)], "samples": raw,
-                 "live": out.live_counts}))
+                 "live": out.live_counts,
+                 "clock_epoch": {u: a.clock_epoch for u, a in out.agents.items()}}))
         return out
 
 

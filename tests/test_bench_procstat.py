@@ -89,6 +89,7 @@ def test_stability_compares_fds_at_equal_membership() -> None:
     live = {float(t): 10 + (t >= 5) for t in range(10)}  # the extra fd came with a peer
     st = stability(samples, live, warmup_end_s=2.0)
     assert st is not None and st.fd_growth == 0 and st.threads == (12, 12, 12)
+    assert st.thread_growth == 0
     assert abs(st.rss_spread - 1000 / 80_000) < 1e-3
     live_flat = dict.fromkeys(live, 10)
     grown = stability(samples, live_flat, warmup_end_s=2.0)
