@@ -77,6 +77,11 @@ class BusConfig:
     max_payload_bytes: int = MAX_MESSAGE_BYTES
     """Larger samples are dropped in the Zenoh callback, before being copied."""
     open_timeout_s: float = 10.0
+    shared_memory: bool | None = False
+    """Zenoh's shared-memory transport. Off: the peers are other UAVs, and between agents on
+    one machine (``sim``) every sample over 3 kB (a 20-UAV announcement) made the publisher
+    create a 16 MB pool that every receiver mapped, +16 MB resident each. None keeps the config
+    file's setting."""
 
     def to_zenoh(self) -> zenoh.Config:
         """The Zenoh config; raises BusError naming the problem."""
@@ -102,6 +107,9 @@ class BusConfig:
                     "period_increase_factor": 2,
                 }
                 conf.insert_json5("connect/retry", json.dumps(retry))
+            if self.shared_memory is not None:
+                conf.insert_json5("transport/shared_memory/enabled",
+                                  json.dumps(self.shared_memory))
             if self.lease_s is not None:
                 conf.insert_json5("transport/link/tx/lease", str(round(self.lease_s * 1000)))
                 conf.insert_json5("transport/link/tx/keep_alive", str(self.keep_alive))
