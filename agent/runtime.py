@@ -78,7 +78,7 @@ import dataclasses
 import logging
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -114,6 +114,7 @@ from agent.horizon import (
     reaction_obstacles,
 )
 from agent.membership import Membership, MembershipEvent, unseen_announcers
+from agent.memory import release_free_memory
 from agent.messages import (
     AllocationDigest,
     Decoder,
@@ -152,6 +153,18 @@ _LAUNCHED = frozenset({Status.TAKING_OFF, *_READY})
 _COMMIT_WAIT_S = 2.0
 """Longest wait for higher-priority commits before uploading anyway [s, protocol clock]."""
 _POLL_S = 0.05
+_TICK_S = 0.1
+"""Epoch timers are polled this often (the machine asks >= 10 Hz; pending announcements are
+polled exactly when due, see ``_tick``) [s, wall]."""
+_IDLE_POLL_S = 0.25
+"""Poll period of what only time can change while nothing happens (the launch wait) [s]."""
+_IDLE_STATE_PERIOD_S = 1.0
+"""State period while idle (waiting, holding, arrived): nothing in it moves but the sequence
+number, every change of status goes out at once, and liveliness does not depend on it; 20 peers
+at the full rate cost every agent about 1 % of a core in decoding alone [s, wall]."""
+_IDLE = frozenset({Status.WAITING, Status.HOLDING, Status.ARRIVED})
+_TRIM_PERIOD_S = 30.0
+"""How often the heaps' free pages go back to the OS in flight (:mod:`agent.memory`) [s]."""
 _DEVIATION_COOLDOWN_S = 3.0
 _ACCEL_M_S2 = 3.0
 """Horizontal acceleration assumed when a plan starts from a hover [m/s^2] (PX4 MPC_ACC_HOR)."""
@@ -179,6 +192,8 @@ _RESUME_GAP_S = 1.0
 """A pause of the event loop longer than this means the process was stopped [s, wall]."""
 _RESUME_SETTLE_S = 1.0
 """After such a pause, own telemetry is not trusted for this long [s, wall]."""
+_PEER_STATES_WAIT_S = 1.0
+"""Longest wait at the launch for a State from every live peer (is the swarm flying?) [s]."""
 
 
 @dataclass(frozen=True)
@@ -245,6 +260,8 @@ class Agent:
         self._force_replan = False
         self._last_deviation_s = -math.inf
         self._round_changed = asyncio.Event()
+        self._launch_inputs = asyncio.Event()
+        """Set by what can make the launch due: a token, a peer's State, a go."""
         self._seq = 0
         self._bus: Bus | None = None
         self._vehicle: Vehicle | None = None
@@ -326,9 +343,11 @@ class Agent:
                     async with asyncio.TaskGroup() as tg:
                         # Pings come from this loop: a stuck loop stops them, systemd restarts.
                         tg.create_task(notifier.run_watchdog(), name="watchdog")
+                        # Subscribed before the token is out: the peers answer the token with
+                        # their State at once, and Zenoh only sends to subscribers it knows.
+                        tg.create_task(self._receive(bus), name="receive")
                         tg.create_task(membership.run(), name="membership")
                         tg.create_task(self._notify_ready(membership, notifier), name="ready")
-                        tg.create_task(self._receive(bus), name="receive")
                         tg.create_task(self._publish_state(bus), name="state")
                         tg.create_task(self._lifecycle(vehicle), name="lifecycle")
                         tg.create_task(self._tick(), name="tick")
@@ -370,6 +389,11 @@ class Agent:
         # A join keeps the ghost: the UAV flies that plan until it is a member (see _adopt).
         if event.kind == "loss":
             self.peers.pop(event.uav, None)
+        if event.kind == "join" and event.uav != self.me and self.status is not Status.STARTING:
+            # The joiner decides from the peers' States whether the swarm is flying (it joins
+            # from the ground) or not (it waits for the launch): tell it now, not in a period.
+            self._publish(keys.Topic.STATE, self._state_message())
+        self._launch_inputs.set()
         self._feed_live()
 
     def _silent_peers(self, since_s: float) -> list[str]:
@@ -479,6 +503,7 @@ class Agent:
             if not self.go_received:
                 self.go_received = True
                 self.events.emit("go_received")
+                self._launch_inputs.set()
             return
         if isinstance(msg, State):
             if msg.uav == self.me:
@@ -491,6 +516,8 @@ class Agent:
             before = self.peers.get(msg.uav)
             if before is not None and before.state.vehicle_link_up != msg.vehicle_link_up:
                 self.events.emit("peer_vehicle_link", uav=msg.uav, up=msg.vehicle_link_up)
+            if msg.uav not in self.peers:
+                self._launch_inputs.set()
             self.peers[msg.uav] = _Peer(msg, now)
             if self.status in _READY:
                 self._act(self.machine.notify_state(msg, now))
@@ -996,11 +1023,15 @@ class Agent:
         the ground (status ``joining``): its first plan departs after the estimated climb and
         its first upload arms it, so the swarm plans around it within a round.
         """
-        while not self._launch_due():
-            await asyncio.sleep(_POLL_S)
+        await self._wait_launch_inputs(self._launch_due, math.inf)
+        # Whether the swarm has left is in the peers' States: wait for every live peer's (they
+        # answer this UAV's token at once), so a joiner never climbs alone and holds for a
+        # launch that has long happened; a silent peer costs at most _PEER_STATES_WAIT_S.
+        await self._wait_launch_inputs(self._peer_states_known, _PEER_STATES_WAIT_S)
         self.launched = True
         joining = self._swarm_flying()
         self.events.emit("go", joining=joining)
+        release_free_memory()  # what the start-up freed
         await vehicle.wait_healthy(timeout_s=self.opts.healthy_timeout_s)
         if joining:
             self._set_status(Status.JOINING)
@@ -1009,6 +1040,21 @@ class Agent:
             self._set_status(Status.HOLDING)
         self._feed_live()
         await self._fly(vehicle)
+
+    async def _wait_launch_inputs(self, done: Callable[[], bool], timeout_s: float) -> None:
+        """Until ``done()`` holds (checked at every launch input, and every ``_IDLE_POLL_S`` for
+        the launch wait) or ``timeout_s`` has passed [s, wall]."""
+        deadline_s = time.monotonic() + timeout_s
+        while not done() and time.monotonic() < deadline_s:
+            self._launch_inputs.clear()
+            with contextlib.suppress(TimeoutError):
+                remaining_s = max(0.0, deadline_s - time.monotonic())
+                async with asyncio.timeout(min(_IDLE_POLL_S, remaining_s)):
+                    await self._launch_inputs.wait()
+
+    def _peer_states_known(self) -> bool:
+        live = self._membership.live if self._membership is not None else frozenset()
+        return all(u in self.peers for u in live if u != self.me)
 
     def _swarm_flying(self) -> bool:
         return any(p.state.status in _READY - {Status.JOINING} for p in self.peers.values())
@@ -1064,8 +1110,12 @@ class Agent:
         link_up = True
         airborne = False
         cruise_m = self.mission.scene.cruise_altitude_m - _ALT_TOLERANCE_M
+        trimmed_s = time.monotonic()
         while True:
             await asyncio.sleep(0.2)
+            if time.monotonic() - trimmed_s >= _TRIM_PERIOD_S:
+                trimmed_s = time.monotonic()
+                release_free_memory()  # the planning rounds' arrays, freed but kept by malloc
             vs = vehicle.state
             if not airborne and vs.in_air and vs.relative_altitude_m >= cruise_m:
                 airborne = True
@@ -1112,7 +1162,22 @@ class Agent:
         period_s = 1.0 / self.mission.agent.state_rate_hz
         while True:
             self._publish(keys.Topic.STATE, self._state_message())
-            await asyncio.sleep(period_s)
+            waited_s = 0.0
+            while True:  # idle: skip publications, but resume the full rate as soon as not
+                await asyncio.sleep(period_s)
+                waited_s += period_s
+                if not self._state_idle() or waited_s >= _IDLE_STATE_PERIOD_S - 1e-9:
+                    break
+
+    def _state_idle(self) -> bool:
+        """Waiting, holding or arrived, and no epoch adopted in the last few seconds."""
+        if self.status not in _IDLE:
+            return False
+        cur = self.machine.current
+        if cur is None:
+            return True
+        since_s = self._proto_now() - self.machine.plan_starts_s.get(cur.epoch, -math.inf)
+        return since_s > 3 * _IDLE_STATE_PERIOD_S
 
     def _state_message(self) -> State:
         vs = self._vehicle.state if self._vehicle is not None else VehicleState()
@@ -1134,10 +1199,16 @@ class Agent:
 
     async def _tick(self) -> None:
         while True:
-            await asyncio.sleep(_POLL_S)
+            # A pending announcement is polled when it falls due, not up to a period late (a
+            # deadline already past was polled and is waiting for something else: no spin).
+            period_s = _TICK_S if self.status in _READY else _IDLE_POLL_S
+            due_s = self.machine.next_deadline_s() if self.status in _READY else None
+            wait_s = period_s if due_s is None else due_s - self._proto_now() + 1e-3
+            await asyncio.sleep(wait_s if 0.0 < wait_s < period_s else period_s)
             self._note_resume()
             # The live set is fed on every tick, not only on events: a duplicated id that
             # resolves (one of two tokens goes) changes the participants without an event.
+            # (When ready, feeding it also polls the epoch timers.)
             self._feed_live()
 
 
