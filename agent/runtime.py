@@ -123,6 +123,7 @@ from agent.messages import (
     Limits,
     MemberSnapshot,
     PlanCommit,
+    RejectReason,
     State,
     Status,
     encode,
@@ -555,9 +556,14 @@ class Agent:
             return
         if isinstance(msg, EpochAnnounce):
             if msg.announcer != self.me:
-                if self.me not in msg.members and self._excluded_s is None:
-                    self._excluded_s = now  # the announcer may not see this UAV (see _heal)
-                self._act(self.machine.notify_announce(msg, now))
+                actions = self.machine.notify_announce(msg, now)
+                left_out = any(isinstance(a, Drop) and a.reason is RejectReason.NOT_MEMBER
+                               for a in actions)
+                live = self._membership.live if self._membership is not None else frozenset()
+                if left_out and self._excluded_s is None and msg.announcer in live \
+                        and not self._duplicated(msg.announcer):
+                    self._excluded_s = now  # a newer epoch without this UAV (see _heal)
+                self._act(actions)
         elif isinstance(msg, AllocationDigest) and msg.uav != self.me:
             self._act(self.machine.notify_digest(msg, now))
 
