@@ -136,13 +136,13 @@ from agent.round import (
     decide,
     own_task,
 )
-from agent.safety_gate import UploadLimits, check_mission
+from agent.safety_gate import ApprovedMission, UploadLimits, check_mission
 from agent.sdnotify import Notifier
 from agent.vehicle import Vehicle, VehicleState
 from planners.fleet import uav_seed
-from planners.planning import plan_own
+from planners.planning import merge_short_legs, plan_own
 from planners.safety import min_separation
-from planners.scene import Trajectory
+from planners.scene import Channel, Trajectory
 
 __all__ = ["Agent", "AgentOptions"]
 
@@ -927,6 +927,31 @@ class Agent:
             target_enu=list(decision.targets[self.me]), plan_time_s=round(plan_time_s, 4),
         )
 
+    def _gate(self, traj: Trajectory, cruising: bool, channel: Channel | None,
+              obstacles: list[Trajectory], from_s: float, limits: UploadLimits,
+              home_amsl_m: float | None) -> tuple[list[str], ApprovedMission | None]:
+        """The safety gate on ``traj`` and on what the vehicle will fly of it."""
+        flown = _from_just_ahead(traj, _LEAD_S) if cruising else traj
+        late_s = self._plan_now() - traj.depart_s
+        if cruising and late_s > _LEAD_S:
+            # Planning (or a failed upload) took longer than the plan's lead: its start is
+            # behind the vehicle now. Fly it from where it is due next, on its own schedule,
+            # instead of turning back to the start (seen on a CPU-starved 2-core run).
+            flown = clip_from(traj, traj.depart_s + late_s + _LEAD_S)
+        findings: list[str] = []
+        approved = None
+        for candidate in (traj, flown) if flown is not traj else (traj,):
+            gate = check_mission(
+                self.mission.scene, candidate, channel if candidate is traj else None, obstacles,
+                self.mission.origin, home_amsl_m=home_amsl_m,
+                limits=limits, separation_from_s=max(from_s, candidate.depart_s)
+                if candidate is not traj else from_s,
+            )
+            findings += [str(f) for f in gate.findings]
+            if gate.passed:
+                approved = gate.approved()
+        return findings, approved
+
     async def _upload(self, rnd: PlanningRound) -> bool:
         vehicle, traj = self._vehicle, self.own
         assert vehicle is not None and traj is not None and rnd.own is not None
@@ -955,25 +980,18 @@ class Agent:
         vs = vehicle.state
         cruising = vs.in_air and vs.relative_altitude_m >= (
             self.mission.scene.cruise_altitude_m - _ALT_TOLERANCE_M)
-        flown = _from_just_ahead(traj, _LEAD_S) if cruising else traj
-        late_s = self._plan_now() - traj.depart_s
-        if cruising and late_s > _LEAD_S:
-            # Planning (or a failed upload) took longer than the plan's lead: its start is
-            # behind the vehicle now. Fly it from where it is due next, on its own schedule,
-            # instead of turning back to the start (seen on a CPU-starved 2-core run).
-            flown = clip_from(traj, traj.depart_s + late_s + _LEAD_S)
+        # Waypoints bunched just before the target (the snap can leave them) make the vehicle
+        # pass them all at speed and stop a braking distance past its target, towards a
+        # neighbour's slot: the plan is flown without them when the gate passes that too.
+        p = self.mission.planner
+        lean = merge_short_legs(traj, p.min_leg_m, p.min_final_leg_m)
         findings: list[str] = []
         approved = None
-        for candidate in (traj, flown) if flown is not traj else (traj,):
-            gate = check_mission(
-                self.mission.scene, candidate, channel if candidate is traj else None, obstacles,
-                self.mission.origin, home_amsl_m=home.alt if home is not None else None,
-                limits=limits, separation_from_s=max(from_s, candidate.depart_s)
-                if candidate is not traj else from_s,
-            )
-            findings += [str(f) for f in gate.findings]
-            if gate.passed:
-                approved = gate.approved()
+        for base in (lean, traj) if lean is not traj else (traj,):
+            findings, approved = self._gate(base, cruising, channel, obstacles, from_s, limits,
+                                            home.alt if home is not None else None)
+            if approved is not None and not findings:
+                break
         if findings or approved is None:
             reason = "; ".join(findings)
             log.error("%s: safety gate refused epoch %d plan: %s", self.me, rnd.epoch, reason)

@@ -17,6 +17,7 @@ import contextlib
 import ctypes
 import logging
 import os
+import random
 import signal
 import socket
 import subprocess
@@ -33,6 +34,7 @@ __all__ = [
     "Supervisor",
     "group_alive",
     "tail_text",
+    "unused_port",
 ]
 
 log = logging.getLogger("agent.sim")
@@ -52,17 +54,47 @@ def _child_setup() -> None:  # pragma: no cover - runs in the child between fork
             libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
 
 
+def _ephemeral_range() -> tuple[int, int]:
+    try:
+        low, high = Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split()
+        return int(low), int(high)
+    except (OSError, ValueError):
+        return 32768, 60999
+
+
+def unused_port(kind: int = socket.SOCK_STREAM) -> int:
+    """A loopback port that is free now and outside the OS's ephemeral range.
+
+    A port from ``bind(0)`` is an ephemeral one, the kind the OS also hands to outgoing
+    connections: while the swarm's agents dial each other (Zenoh retries every 0.25 s), one
+    of those can take a port chosen for an agent that has not started listening yet ("address
+    already in use", seen in the TLS flight). Ports below the ephemeral range are never handed
+    out by the OS, so only another listener can take them.
+    """
+    low, _ = _ephemeral_range()
+    rng = random.SystemRandom()
+    for _ in range(200):
+        port = rng.randrange(max(1024, low - 12000), low)
+        with socket.socket(socket.AF_INET, kind) as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+        return port
+    with socket.socket(socket.AF_INET, kind) as s:  # a crowded range: let the OS choose
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
 class PortPool:
-    """Free loopback ports from the OS (bind to port 0), never the same one twice per run."""
+    """Free loopback ports (:func:`unused_port`), never the same one twice per run."""
 
     def __init__(self) -> None:
         self._given: set[tuple[int, int]] = set()
 
     def _free(self, kind: int) -> int:
         for _ in range(100):
-            with socket.socket(socket.AF_INET, kind) as s:
-                s.bind(("127.0.0.1", 0))
-                port = int(s.getsockname()[1])
+            port = unused_port(kind)
             if (kind, port) not in self._given:
                 self._given.add((kind, port))
                 return port

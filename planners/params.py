@@ -73,6 +73,11 @@ class PlannerParams:
     (when the result still passes the exact check): a vehicle passes a waypoint within its
     acceptance radius, and one that reaches a bunch of them before the target at speed stops
     only a braking distance past the target [m]."""
+    min_final_leg_m: float = 20.0
+    """Interior waypoints closer than this to the target are dropped too (when still legal),
+    so the vehicle brakes into its target on a straight leg: from cruise speed it needs
+    v^2 / (2 a) = 16.7 m at 10 m/s and 3 m/s^2, plus its acceptance radius; a last waypoint
+    4 m before the target left a vehicle 12 m past it, 17.9 m from its neighbour's slot [m]."""
 
     def __post_init__(self) -> None:
         for name in ("particles", "iterations", "waypoints", "attempts"):

@@ -59,6 +59,7 @@ __all__ = [
     "build_cost",
     "initial_swarm",
     "know_pso",
+    "merge_short_legs",
     "plan_fleet",
     "plan_own",
 ]
@@ -243,9 +244,11 @@ def _trajectory(task: UavTask, scene: Scene, x: FloatArray) -> Trajectory:
     return Trajectory(task.uav_id, wp, speed_m_s=scene.speed_m_s, depart_s=task.depart_s)
 
 
-def _merge_short_legs(traj: Trajectory, min_leg_m: float) -> Trajectory:
+def merge_short_legs(traj: Trajectory, min_leg_m: float, min_final_leg_m: float = 0.0
+                      ) -> Trajectory:
     """``traj`` without interior waypoints closer than ``min_leg_m`` to the previously kept one
-    or to the target (start and target stay); ``traj`` itself when none is that close.
+    or than ``max(min_leg_m, min_final_leg_m)`` to the target (start and target stay); ``traj``
+    itself when none is that close.
 
     The polish and the snapping can leave waypoints bunched centimetres apart just before the
     target; the vehicle then counts them all reached inside its acceptance radius, at cruise
@@ -257,7 +260,8 @@ def _merge_short_legs(traj: Trajectory, min_leg_m: float) -> Trajectory:
     for i in range(1, len(wp) - 1):
         if float(np.hypot(*(wp[i, :2] - wp[keep[-1], :2]))) >= min_leg_m:
             keep.append(i)
-    while len(keep) > 1 and float(np.hypot(*(wp[keep[-1], :2] - wp[-1, :2]))) < min_leg_m:
+    final_m = max(min_leg_m, min_final_leg_m)
+    while len(keep) > 1 and float(np.hypot(*(wp[keep[-1], :2] - wp[-1, :2]))) < final_m:
         keep.pop()
     keep.append(len(wp) - 1)
     if len(keep) == len(wp):
@@ -299,7 +303,7 @@ def plan_own(
                            relevance_m=params.relevance_m if attempt == 0 else None)
         x = _search(model, task, channel, scene, params, rng, optimiser)
         traj = _trajectory(task, scene, x)
-        lean = _merge_short_legs(traj, params.min_leg_m)
+        lean = merge_short_legs(traj, params.min_leg_m, params.min_final_leg_m)
         if lean is not traj and not check_trajectory(scene, lean, channel, others):
             return PlanResult(task.uav_id, lean, (), time.perf_counter() - t0)
         violations = check_trajectory(scene, traj, channel, others)

@@ -26,6 +26,7 @@ from agent.bus import Bus, BusConfig, BusError, LivelinessChange, Subscription, 
 from agent.keys import Topic
 from agent.membership import LiveSet, Membership, MembershipEvent, unseen_announcers
 from agent.messages import Decoder, State, Status, encode
+from agent.sim_procs import unused_port
 
 MISSION = "bus-test"
 LEASE_S = 0.5
@@ -34,10 +35,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port: int = s.getsockname()[1]
-        return port
+    return unused_port(socket.SOCK_STREAM)  # outside the ephemeral range (see there)
 
 
 def endpoint(port: int) -> str:

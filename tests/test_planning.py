@@ -167,18 +167,30 @@ def test_a_hovering_peer_that_is_gone_before_we_pass_costs_nothing(exact: bool) 
 def test_waypoints_bunched_before_the_target_are_merged_when_still_legal() -> None:
     """Centimetres-apart waypoints before the target (a vehicle would count them all reached
     at speed and stop past the target) are dropped; every plan keeps its legs >= min_leg_m."""
-    from planners.planning import _merge_short_legs
+    from planners.planning import merge_short_legs
 
     bunched = Trajectory("uav2", np.array([
         [1423.3, 40.5, 30.0], [1422.3, 38.7, 30.0], [1420.8, 36.1, 30.0], [1420.4, 35.5, 30.0],
         [1415.08, 26.12, 30.0], [1415.07, 26.10, 30.0], [1415.06, 26.08, 30.0],
         [1415.0, 25.98, 30.0]]), speed_m_s=10.0, depart_s=3.0)
-    lean = _merge_short_legs(bunched, 5.0)
+    lean = merge_short_legs(bunched, 5.0)
     np.testing.assert_array_equal(lean.waypoints, bunched.waypoints[[0, 2, 7]])
     assert lean.depart_s == 3.0 and lean.length_m <= bunched.length_m + 1e-9
-    assert _merge_short_legs(lean, 5.0) is lean
+    assert merge_short_legs(lean, 5.0) is lean
     scene = paper_scene()
     res = plan_own(scene, UavTask("uav2", (1423.3, 40.5), (1415.0, 25.98)), None, [], FAST, 0)
     assert res.trajectory is not None
     legs = np.linalg.norm(np.diff(res.trajectory.waypoints, axis=0), axis=1)
     assert len(legs) == 1 or legs.min() >= FAST.min_leg_m
+    # The last leg is long enough to brake on: nothing is kept within 20 m of the target.
+    np.testing.assert_array_equal(merge_short_legs(bunched, 5.0, 20.0).waypoints,
+                                  bunched.waypoints[[0, 7]])
+    far = Trajectory("uav2", np.array([[1130.0, -92.0, 30.0], [1396.0, 0.0, 30.0],
+                                       [1396.2, 0.1, 30.0], [1400.0, 0.0, 30.0]]), speed_m_s=10.0)
+    np.testing.assert_array_equal(merge_short_legs(far, 5.0, 20.0).waypoints,
+                                  far.waypoints[[0, 3]])
+    res = plan_own(scene, UavTask("uav2", (1130.0, -92.0), (1400.0, 0.0)), None, [], FAST, 1)
+    assert res.trajectory is not None
+    last_leg_m = float(np.hypot(*(res.trajectory.waypoints[-1, :2]
+                                  - res.trajectory.waypoints[-2, :2])))
+    assert last_leg_m >= FAST.min_final_leg_m

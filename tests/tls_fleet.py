@@ -25,6 +25,7 @@ from agent.acl import write_tls_acl_config
 from agent.bus import BusConfig
 from agent.certs import create_pki
 from agent.config import Mission
+from agent.sim_procs import unused_port
 
 __all__ = ["TlsFleet", "events", "free_port", "processes", "start_uav", "tls_endpoint"]
 
@@ -32,10 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port: int = s.getsockname()[1]
-        return port
+    return unused_port(socket.SOCK_STREAM)  # outside the ephemeral range (see there)
 
 
 def tls_endpoint(port: int) -> str:
