@@ -650,7 +650,16 @@ class Agent:
             self._plan_round(adopt.round, decision), name=f"plan-e{ann.epoch}")
 
     def _conflicts(self, own: PlanCommit, other: PlanCommit) -> bool:
-        return commits_conflict(own, other, self.mission.scene.safe_distance_m)
+        """A higher-priority commit that eats half the planning margin forces a replan.
+
+        Plans keep d_s plus ``separation_margin_m``, which the vehicles' tracking error on
+        the way (accelerating from a hover, cutting corners) uses up. Judged at d_s only, a
+        higher plan that came to 21.5 m of this one's was left alone, and the two flew 18.5 m
+        apart at speedup 1; half the margin keeps the replan rule (one per higher commit).
+        """
+        p = self.mission.planner
+        return commits_conflict(own, other,
+                                self.mission.scene.safe_distance_m + 0.5 * p.separation_margin_m)
 
     # ------------------------------------------------------------------ planning
 
