@@ -100,6 +100,9 @@ _VEHICLE_COMMANDS = {
     "timeout-upload": "timeout-upload",
 }
 SETTLED_S = 10.0
+END_SETTLE_S = 5.0
+"""The run ends once every UAV has been done this long [sim s]: braking from 10 m/s at 3 m/s^2
+takes 3.3 s."""
 """A vehicle without a running agent that moved less than SETTLED_MOVE_M for this long
 (sim clock) [s] has finished what it will do: the run need not wait for it."""
 
@@ -516,12 +519,19 @@ class _Run:
     def fly(self, sup: Supervisor) -> str:
         assert self.go_wall is not None
         end = self.go_wall + self.opts.duration_s
+        done_since: float | None = None
         while True:
             self.fire_due(sup)
             self.poll()
             self.retry_go(sup)
             self.draw("flying")
-            if self.all_done():
+            # Done for END_SETTLE_S of sim time on end: a vehicle that reached its target
+            # at speed is still braking past it, and the report judges where it comes to rest.
+            if not self.all_done():
+                done_since = None
+            elif done_since is None:
+                done_since = time.time()
+            elif (time.time() - done_since) * self.opts.speedup >= END_SETTLE_S:
                 return "all_reached"
             if time.time() >= end:
                 return "duration"
