@@ -8,7 +8,6 @@ threat, and all agents computed the same allocation digest in every epoch.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -17,7 +16,7 @@ import pymap3d
 import pytest
 
 from agent.config import load_mission
-from tests.flights import Flight, FlightResult, Flights, module_flights
+from tests.flights import Flight, FlightResult
 
 ROOT = Path(__file__).resolve().parent.parent
 MISSION = ROOT / "mission_configs" / "paper-4uav.yaml"
@@ -45,19 +44,6 @@ FLIGHTS = {
         MISSION, ("--freeze", "uav1@3", "--thaw", "uav1@7")
     ),
 }
-
-
-@pytest.fixture(scope="module")
-def flights(
-    request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
-) -> Iterator[Flights]:
-    yield from module_flights(request, tmp_path_factory.mktemp("flights"), FLIGHTS)
-
-
-@pytest.fixture
-def flight(flights: Flights, request: pytest.FixtureRequest) -> FlightResult:
-    """This test's flight (flown in the background with the module's others)."""
-    return flights.take(request.node.originalname)
 
 
 def assert_safe_and_arrived(rep: dict[str, Any], output: str) -> None:

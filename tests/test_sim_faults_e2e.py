@@ -10,13 +10,13 @@ messages were dropped and counted, ...), so that a fault that silently missed ca
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import pytest
 
 from agent.sim_hostile import EXPECTED_DROPS
-from tests.flights import Flight, FlightResult, Flights, module_flights
+from tests.flights import Flight, FlightResult
 from tests.test_sim_e2e import ROOT, assert_safe_and_arrived
 
 DATA = ROOT / "tests" / "data"
@@ -42,19 +42,6 @@ FLIGHTS = {
          "--hostile", "uav1@8", "--link-up", "uav3@10"),
     ),
 }
-
-
-@pytest.fixture(scope="module")
-def flights(
-    request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
-) -> Iterator[Flights]:
-    yield from module_flights(request, tmp_path_factory.mktemp("fault-flights"), FLIGHTS)
-
-
-@pytest.fixture
-def flight(flights: Flights, request: pytest.FixtureRequest) -> FlightResult:
-    """This test's flight (flown in the background with the module's other one)."""
-    return flights.take(request.node.originalname)
 
 
 def of(rep: dict[str, Any], observer: str, *kinds: str) -> list[Event]:
