@@ -159,10 +159,11 @@ _TICK_S = 0.1
 polled exactly when due, see ``_tick``) [s, wall]."""
 _IDLE_POLL_S = 0.25
 """Poll period of what only time can change while nothing happens (the launch wait) [s]."""
-_IDLE_STATE_PERIOD_S = 1.0
+_IDLE_STATE_PERIOD_S = 2.0
 """State period while idle (waiting, holding, arrived): nothing in it moves but the sequence
-number, every change of status goes out at once, and liveliness does not depend on it; 20 peers
-at the full rate cost every agent about 1 % of a core in decoding alone [s, wall]."""
+number, every change of status goes out at once, and liveliness does not depend on it. Every
+State costs each of 19 peers a Zenoh delivery and a wake of its loop: at 1 s, 19 idle agents
+used 2.30 % of a core each, at 2 s 1.83 % (``python -m bench.idle``) [s, wall]."""
 _IDLE = frozenset({Status.WAITING, Status.HOLDING, Status.ARRIVED})
 _TRIM_PERIOD_S = 30.0
 """How often the heaps' free pages go back to the OS in flight (:mod:`agent.memory`) [s]."""
@@ -337,6 +338,7 @@ class Agent:
                     )
                     await vehicle.wait_healthy(timeout_s=self.opts.healthy_timeout_s)
                     self.status = Status.WAITING
+                    vehicle.set_idle(True)
                     membership = Membership(bus, self.mission.name, self.me, self.instance,
                                             clock=self._proto_now)
                     self._membership = membership
@@ -397,8 +399,9 @@ class Agent:
         self._launch_inputs.set()
         self._feed_live()
 
-    def _silent_peers(self, since_s: float) -> list[str]:
-        """Peers with a live token but no State since ``since_s`` (or since they joined)."""
+    def _silent_peers(self, since_s: float, idle_since_s: float) -> list[str]:
+        """Peers with a live token but no State since ``since_s`` (or since they joined);
+        ``idle_since_s`` for a peer whose last State said it is idle (it publishes less)."""
         live = self._membership.live if self._membership is not None else frozenset()
         silent = []
         for uav in live - {self.me}:
@@ -407,7 +410,8 @@ class Agent:
             peer = self.peers.get(uav)
             heard_s = max(peer.received_s if peer is not None else -math.inf,
                           self._joined_s.get(uav, -math.inf))
-            if heard_s < since_s:
+            idle = peer is not None and peer.state.status in _IDLE
+            if heard_s < (idle_since_s if idle else since_s):
                 silent.append(uav)
         return sorted(silent)
 
@@ -420,12 +424,14 @@ class Agent:
         A token without traffic is a transport that Zenoh left half-open (seen after a peer was
         frozen for longer than the lease, see :meth:`agent.bus.Bus.reopen`): that peer and
         this agent cannot hear each other, and neither would notice. A live agent publishes
-        State at ``state_rate_hz``; silence for ``3 lease + 5 periods`` is not load. The check
-        restarts its clock after this process itself stalled (SIGSTOP), since then every
+        State at ``state_rate_hz``; silence for ``3 lease + 5 periods`` is not load (for an
+        idle peer, which publishes every ``_IDLE_STATE_PERIOD_S``: 3 lease + 2 such periods).
+        The check restarts its clock after this process itself stalled (SIGSTOP), since then every
         peer looks silent until its next State arrives.
         """
         a = self.mission.agent
         silent_s = 3 * a.lease_s + 5 / a.state_rate_hz
+        idle_silent_s = max(silent_s, 3 * a.lease_s + 2 * _IDLE_STATE_PERIOD_S)
         period_s = 0.5
         last_check = baseline = last_heal = self._proto_now()
         unseen_since: dict[str, float] = {}
@@ -435,7 +441,7 @@ class Agent:
             if now - last_check > 2 * period_s + 0.5:
                 baseline = now  # this process was stalled: give the peers time to be heard
             last_check = now
-            silent = self._silent_peers(now - silent_s)
+            silent = self._silent_peers(now - silent_s, now - idle_silent_s)
             # The other way round: peers follow an announcer whose token is not seen here.
             live = membership.live
             fresh = [(u, p.state.epoch_announcer) for u, p in self.peers.items()
@@ -1136,6 +1142,8 @@ class Agent:
         """Change the status and tell the peers at once (it decides who plans in an epoch)."""
         if status != self.status:
             self.status = status
+            if self._vehicle is not None:
+                self._vehicle.set_idle(status in _IDLE)  # a hovering UAV needs no 10 Hz position
             self._publish(keys.Topic.STATE, self._state_message())
 
     async def _fly(self, vehicle: Vehicle) -> None:

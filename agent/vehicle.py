@@ -8,6 +8,11 @@ One :class:`Vehicle` owns one ``Mavsdk`` instance and one autopilot on one conne
   battery, armed, in-air, health, home, connection state, heartbeat) and folds every sample into a
   small frozen :class:`VehicleState`, fanned out to any number of waiters (:meth:`Vehicle.updates`,
   :meth:`Vehicle.wait_for`);
+- asks the vehicle for only the telemetry the agent uses: the position stream at
+  ``position_rate_hz`` in flight and ``idle_position_rate_hz`` while idle (:meth:`set_idle`;
+  waiting, holding, arrived), and 1 Hz for the streams nobody reads (attitude, GPS raw, local
+  position). MAVLink parsing and a Python callback per sample were most of an idle agent's CPU.
+  The rates are asked again when the link returns (a rebooted autopilot forgets them);
 - watches the link: ``link_ok`` is MAVSDK's connection state AND a fresh autopilot heartbeat
   (age <= ``link_timeout_s``). Nothing is torn down on loss: MAVSDK keeps the system and its
   subscriptions, so when heartbeats return the same streams resume and ``link_ok`` turns true;
@@ -87,7 +92,11 @@ _BUSY_MAX_BACKOFF_S = 0.4
 _STALLED_BACKOFF_S = 2.5
 """Pause after a transfer timed out with the link up: a vehicle drops a stalled transfer after
 a protocol timeout (PX4: 5 s after it began); retrying at once would meet it still open."""
-_WATCHDOG_PERIOD_S = 0.1
+_WATCHDOG_PERIOD_S = 0.25
+_UNUSED_STREAM_RATE_HZ = 1.0
+"""Rate asked for the streams the agent does not read: PX4 sends ATTITUDE at 100 Hz and
+ATTITUDE_QUATERNION at 50 Hz on an onboard link, each message parsed by MAVSDK [Hz]."""
+_UNUSED_STREAMS = ("attitude_euler", "attitude_quaternion", "raw_gps", "position_velocity_ned")
 _RESTART_BACKOFF_S = 0.5
 
 _LINK_RESULTS_MISSION = {MissionResult.NO_SYSTEM}
@@ -246,6 +255,7 @@ class Vehicle:
         command_timeout_s: float = 3.0,
         on_shutdown: OnShutdown = "continue",
         position_rate_hz: float = 10.0,
+        idle_position_rate_hz: float = 2.0,
     ) -> None:
         """Create the adapter; nothing is opened until :meth:`connect`.
 
@@ -256,6 +266,8 @@ class Vehicle:
             on_shutdown: what :meth:`close` asks the vehicle to do if it is flying.
             position_rate_hz: GLOBAL_POSITION_INT rate asked of the vehicle (PX4 sends 50 Hz;
                 every sample costs a Python callback for position and one for velocity).
+            idle_position_rate_hz: the same while idle (:meth:`set_idle`): a hovering UAV's
+                position is all a planning round needs of it.
         """
         _install_log_bridge()
         self.uav_id = uav_id
@@ -263,6 +275,10 @@ class Vehicle:
         self.command_timeout_s = command_timeout_s
         self.on_shutdown: OnShutdown = on_shutdown
         self.position_rate_hz = position_rate_hz
+        self.idle_position_rate_hz = idle_position_rate_hz
+        self._idle = False
+        self._rates_due = asyncio.Event()
+        self._rates_due.set()
         self._mavsdk: Any = None
         self._system: Any = None
         self._sysid = 0
@@ -326,14 +342,7 @@ class Vehicle:
         connected = bool(await system.is_connected())
         self._publish(connected=connected, link_ok=connected, last_heartbeat_s=now)
         self._start_streams()
-        try:
-            await self._command(
-                "set position rate",
-                lambda: self._telemetry.set_rate_position(self.position_rate_hz),
-                self.command_timeout_s,
-            )
-        except VehicleError as e:  # not fatal: the vehicle keeps its own rate
-            log.warning("%s: could not set the position rate: %s", self.uav_id, e)
+        self._spawn(self._apply_rates())
         log.info(
             "%s: connected to autopilot %d on %s in %.2f s", self.uav_id, self._sysid, url, now - t0
         )
@@ -484,6 +493,46 @@ class Vehicle:
                 log.exception("%s: telemetry stream %s failed; restarting", self.uav_id, name)
             await asyncio.sleep(_RESTART_BACKOFF_S)
 
+    def set_idle(self, idle: bool) -> None:
+        """Ask for the idle (``True``) or the flying position rate; applied in the background."""
+        if idle != self._idle:
+            self._idle = idle
+            self._rates_due.set()
+
+    async def _apply_rates(self) -> None:
+        """Keep the vehicle's stream rates at what the agent needs (module docs).
+
+        Runs for the adapter's lifetime: at connect, at every :meth:`set_idle` change, and when
+        the link returns. A refused or unanswered rate is not fatal: the vehicle keeps its own.
+        """
+        unused_done = False
+        while True:
+            await self._rates_due.wait()
+            self._rates_due.clear()
+            if not self._state.link_ok:
+                unused_done = False  # asked again once the watchdog sees the link back
+                continue
+            if not unused_done:
+                unused_done = True
+                for stream in _UNUSED_STREAMS:
+                    await self._try_rate(stream, _UNUSED_STREAM_RATE_HZ, logging.DEBUG)
+            rate_hz = self.idle_position_rate_hz if self._idle else self.position_rate_hz
+            if not await self._try_rate("position", rate_hz, logging.WARNING):
+                await asyncio.sleep(_RESTART_BACKOFF_S)
+                self._rates_due.set()
+
+    async def _try_rate(self, stream: str, rate_hz: float, level: int) -> bool:
+        setter = getattr(self._telemetry, f"set_rate_{stream}")
+        try:
+            await self._command(
+                f"set {stream} rate", lambda: setter(rate_hz), self.command_timeout_s
+            )
+        except VehicleError as e:
+            log.log(level, "%s: could not set the %s rate to %g Hz: %s",
+                    self.uav_id, stream, rate_hz, e)
+            return isinstance(e, CommandDenied)  # denied: asking again will not help
+        return True
+
     async def _watchdog(self) -> None:
         """Liveness as a small loop: link_ok = connected and heartbeat younger than the timeout."""
         while True:
@@ -492,6 +541,7 @@ class Vehicle:
             if ok != s.link_ok:
                 if ok:
                     log.warning("%s: vehicle link is back", self.uav_id)
+                    self._rates_due.set()
                 else:
                     log.warning(
                         "%s: vehicle link lost (connected=%s, heartbeat age %.1f s)",

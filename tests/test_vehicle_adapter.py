@@ -9,6 +9,7 @@ PYTHONPATH, to run against a sitl checkout that is not merged yet.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import math
 import os
 import signal
@@ -276,3 +277,34 @@ async def test_what_the_vehicle_does_when_the_agent_shuts_down(
             lambda s: s.in_air and s.flight_mode != "UNKNOWN", timeout_s=5.0, what="in the air"
         )
         assert seen.flight_mode == mode_after and seen.armed
+
+
+async def _position_samples(vehicle: Vehicle, seconds: float) -> int:
+    """How many fresh position samples arrive in ``seconds`` of wall time."""
+    count, last_s = 0, vehicle.state.position_time_s
+
+    async def counting() -> None:
+        nonlocal count, last_s
+        async for s in vehicle.updates():
+            if s.position_time_s != last_s:
+                count, last_s = count + 1, s.position_time_s
+
+    with contextlib.suppress(TimeoutError):
+        async with asyncio.timeout(seconds):
+            await counting()
+    return count
+
+
+async def test_an_idle_vehicle_is_asked_for_fewer_position_samples(vehicle: Vehicle) -> None:
+    # Ground truth is what the vehicle sends: at 8x, 10 Hz of sim time hits the simulator's
+    # 40 Hz wall cap and 2 Hz gives 16 Hz; the two windows are measured back to back.
+    await asyncio.sleep(0.5)  # the flying rate is asked at connect
+    flying = await _position_samples(vehicle, 1.5)
+    vehicle.set_idle(True)
+    await asyncio.sleep(0.5)
+    idle = await _position_samples(vehicle, 1.5)
+    vehicle.set_idle(False)
+    await asyncio.sleep(0.5)
+    again = await _position_samples(vehicle, 1.5)
+    assert idle < 0.7 * flying, (flying, idle)
+    assert again > 1.4 * idle, (idle, again)
