@@ -36,9 +36,12 @@ __all__ = [
     "parse_cmdline",
     "parse_stat_cpu_ticks",
     "parse_status",
+    "parse_task_stat",
     "sample",
     "spread",
     "summary",
+    "thread_cpu",
+    "thread_group",
 ]
 
 _CLK_TCK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
@@ -102,6 +105,40 @@ def parse_stat_cpu_ticks(text: str) -> int:
     """utime + stime [clock ticks] from ``/proc/<pid>/stat`` (the name may hold spaces)."""
     rest = text[text.rindex(")") + 2:].split()
     return int(rest[11]) + int(rest[12])  # fields 14 and 15, counted after "pid (comm)"
+
+
+def parse_task_stat(text: str) -> tuple[str, int]:
+    """(thread name, utime + stime [clock ticks]) from ``/proc/<pid>/task/<tid>/stat``."""
+    return text[text.index("(") + 1:text.rindex(")")], parse_stat_cpu_ticks(text)
+
+
+_ZENOH_THREADS = ("rx-", "tx-", "net-", "acc-", "app-")
+"""Name prefixes of Zenoh's runtime threads (Zenoh 1.x names its tokio pools so)."""
+
+
+def thread_group(pid: int, tid: int, name: str) -> str:
+    """Who a thread of an agent works for: ``main`` (the asyncio loop), ``zenoh``, or ``mavsdk``
+    (the native core's threads and the executor that MAVSDK's asyncio API calls into)."""
+    if tid == pid:
+        return "main"
+    return "zenoh" if name.startswith(_ZENOH_THREADS) else "mavsdk"
+
+
+def thread_cpu(pid: int, proc: Path = Path("/proc")) -> dict[str, float]:
+    """CPU time [s] of ``pid`` per :func:`thread_group`, summed over its live threads."""
+    out: dict[str, float] = {}
+    try:
+        tids = os.listdir(proc / str(pid) / "task")
+    except OSError:
+        return out
+    for tid in tids:
+        try:
+            name, ticks = parse_task_stat((proc / str(pid) / "task" / tid / "stat").read_text())
+        except (OSError, ValueError, IndexError):
+            continue  # a thread that ended meanwhile
+        group = thread_group(pid, int(tid), name)
+        out[group] = out.get(group, 0.0) + ticks / _CLK_TCK
+    return out
 
 
 def agent_processes(marker: str, proc: Path = Path("/proc")) -> list[AgentProcess]:

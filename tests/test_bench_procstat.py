@@ -9,8 +9,11 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import yaml
+
 from agent.config import load_mission
 from agent.sim_faults import build_schedule, parse_fault
+from bench.idle import idle_mission
 from bench.procstat import (
     ProcSample,
     cpu_fraction,
@@ -18,9 +21,13 @@ from bench.procstat import (
     parse_cmdline,
     parse_stat_cpu_ticks,
     parse_status,
+    parse_task_stat,
     sample,
+    thread_cpu,
+    thread_group,
 )
 from bench.soak import fault_args, soak_mission, stability
+from bench.watch import ROOT
 
 
 def test_own_process_is_read_from_proc() -> None:
@@ -94,3 +101,23 @@ def test_stability_compares_fds_at_equal_membership() -> None:
     live_flat = dict.fromkeys(live, 10)
     grown = stability(samples, live_flat, warmup_end_s=2.0)
     assert grown is not None and grown.fd_growth == 1
+
+
+def test_threads_are_grouped_by_who_they_work_for() -> None:
+    stat = "456 (rx-1) S 1 1 1 0 -1 4194560 100 0 0 0 7 3 0 0 20 0 3 0 1 2 3"
+    assert parse_task_stat(stat) == ("rx-1", 10)
+    assert thread_group(456, 456, "python") == "main"
+    assert [thread_group(456, 457, n) for n in ("tx-0", "acc-0", "python", "asyncio_0")] == [
+        "zenoh", "zenoh", "mavsdk", "mavsdk"]
+    mine = thread_cpu(os.getpid())
+    assert mine.get("main", 0.0) > 0.0 and set(mine) <= {"main", "zenoh", "mavsdk"}
+
+
+def test_the_idle_mission_never_launches_and_still_validates(tmp_path: Path) -> None:
+    base = yaml.safe_load((ROOT / "mission_configs" / "swarm-20.yaml").read_text())
+    m = idle_mission(base, 3)
+    assert [u["id"] for u in m["fleet"]] == ["uav1", "uav2", "uav3", "absent"]
+    assert m["agent"]["min_fleet"] == 4 and m["agent"]["launch_wait_s"] >= 3600
+    path = tmp_path / "idle.yaml"
+    path.write_text(yaml.safe_dump(idle_mission(base, 20), sort_keys=False))
+    assert len(load_mission(path).fleet) == 21

@@ -1,0 +1,121 @@
+"""Idle CPU per agent (issue 4: <= 2 % of a core at 20 UAVs), measured on a quiet swarm.
+
+``bench.scale`` measures idle windows inside a whole 20-UAV flight, where the other 19 agents,
+their vehicles and every planning round share the two cores. This one isolates the idle cost:
+20 vehicles and 20 agents of ``swarm-20`` with a 21st UAV added to the fleet and the launch
+waiting for all 21, so every agent stays idle (waiting: token, State every 2 s, telemetry at the
+idle rate, Zenoh keep-alives to 19 peers) for as long as the window lasts. Each agent's CPU is
+read per thread from ``/proc`` (:func:`bench.procstat.thread_cpu`) at the start and the end of
+the window and split into the asyncio loop (``main``), Zenoh's runtime and MAVSDK's threads.
+
+Baseline, in the same process: one agent alone (fleet of 2, the other never started), which has
+the vehicle link and the loop but no peer to hear. The ratio says what 19 peers add.
+
+``python -m bench.idle [--agents N] [--warmup S] [--window S]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from agent.sim_procs import PortPool, Supervisor
+from bench.procstat import summary, thread_cpu
+from bench.watch import ROOT, load_average
+
+__all__ = ["idle_mission", "main"]
+
+SWARM20 = ROOT / "mission_configs" / "swarm-20.yaml"
+IDLE_CPU_LIMIT_PCT = 2.0
+HOME = "47.397742,8.545594,488.0"
+"""swarm-20's origin: every vehicle starts at home; the agents never fly here."""
+_GROUPS = ("main", "zenoh", "mavsdk")
+
+
+def idle_mission(base: dict[str, Any], agents: int) -> dict[str, Any]:
+    """``base`` cut to its first ``agents`` UAVs plus one that never comes: nobody launches."""
+    m = dict(base)
+    fleet = list(base["fleet"])[:agents]
+    fleet.append({"id": "absent", "start": [0.0, -100.0]})
+    m["fleet"] = fleet
+    m["agent"] = dict(base.get("agent", {}), min_fleet=len(fleet), launch_wait_s=86_400.0)
+    return m
+
+
+def measure(agents: int, warmup_s: float, window_s: float) -> dict[str, list[float]]:
+    """Per-agent CPU [% of a core] over the window, by thread group and in total."""
+    with tempfile.TemporaryDirectory(prefix="bench-idle-") as tmp:
+        work = Path(tmp)
+        mission = work / "idle.yaml"
+        base = yaml.safe_load(SWARM20.read_text())
+        mission.write_text(yaml.safe_dump(idle_mission(base, agents), sort_keys=False))
+        ids = [str(u["id"]) for u in base["fleet"][:agents]]
+        ports = PortPool()
+        udp = {u: ports.udp() for u in ids}
+        tcp = {u: ports.tcp() for u in ids}
+        with Supervisor(work) as sup:
+            for sysid, u in enumerate(ids, start=1):
+                sup.start(f"vehicle {u}", [sys.executable, "-m", "sitl.vehicle", "--port",
+                                           str(udp[u]), "--sysid", str(sysid), "--home", HOME,
+                                           "--uav", u], f"vehicle-{u}.log")
+            procs = {}
+            for u in ids:
+                argv = [sys.executable, "-m", "agent", "run", "--mission", str(mission),
+                        "--id", u, "--vehicle", f"udpin://127.0.0.1:{udp[u]}",
+                        "--listen", f"tcp/127.0.0.1:{tcp[u]}"]
+                for p in ids:
+                    if p != u:
+                        argv += ["--connect", f"tcp/127.0.0.1:{tcp[p]}"]
+                procs[u] = sup.start(f"agent {u}", argv, f"agent-{u}.log")
+            time.sleep(warmup_s)
+            t0, before = time.monotonic(), {u: thread_cpu(p.pid) for u, p in procs.items()}
+            time.sleep(window_s)
+            t1, after = time.monotonic(), {u: thread_cpu(p.pid) for u, p in procs.items()}
+            dead = [u for u, p in procs.items() if not p.running()]
+            if dead:
+                raise SystemExit(f"agents {dead} ended during the window: see {work}")
+    out: dict[str, list[float]] = {g: [] for g in (*_GROUPS, "total")}
+    for u in ids:
+        per = {g: 100 * (after[u].get(g, 0.0) - before[u].get(g, 0.0)) / (t1 - t0)
+               for g in _GROUPS}
+        for g, v in per.items():
+            out[g].append(v)
+        out["total"].append(sum(per.values()))
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m bench.idle", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--agents", type=int, default=20, help="agents in the swarm (<= 20)")
+    parser.add_argument("--warmup", type=float, default=20.0, help="before the window [s]")
+    parser.add_argument("--window", type=float, default=40.0, help="measured window [s]")
+    a = parser.parse_args(argv)
+    load0 = load_average()
+    alone = measure(1, a.warmup, a.window)
+    swarm = measure(a.agents, a.warmup, a.window)
+    load1 = load_average()
+    print(f"\nidle CPU per agent [% of one core], window {a.window:.0f} s after {a.warmup:.0f} s; "
+          f"load before {load0[0]:.2f}, after {load1[0]:.2f}")
+    print(f"{'thread group':<14} {'alone':>8} {f'{a.agents} agents':>10} {'max':>8} {'min':>8}"
+          f" {'ratio':>7}")
+    for g in (*_GROUPS, "total"):
+        base = statistics.median(alone[g])
+        med, hi, lo = summary(swarm[g])
+        ratio = med / base if base > 0 else float("nan")
+        print(f"{g:<14} {base:8.2f} {med:10.2f} {hi:8.2f} {lo:8.2f} {ratio:7.2f}")
+    med = statistics.median(swarm["total"])
+    verdict = "met" if med <= IDLE_CPU_LIMIT_PCT else "MISSED"
+    print(f"target: median <= {IDLE_CPU_LIMIT_PCT:.0f} % of a core: {verdict}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
