@@ -39,6 +39,7 @@ __all__ = [
     "commits_conflict",
     "escape_obstacles",
     "horizon_mission_s",
+    "hovering_off_plan",
     "lasting_commits",
     "reaction_obstacles",
 ]
@@ -148,20 +149,56 @@ def reaction_obstacles(
 ) -> list[Trajectory]:
     """Lower-priority flights as obstacles from ``from_s`` up to ``until_s`` (plan clock).
 
+    A flight that ends by ``until_s`` holds at its target from then on, and stays an obstacle
+    for all time: a UAV parked at its slot has nowhere to react to, and a higher-priority final
+    approach that counted on it moving flew 11.4 m past it (d_s 20 m). Slots are 1.5 d_s apart
+    (``planners.fleet.SLOT_SPACING_FACTOR``), so every slot keeps an approach clear of them.
+
     Args:
         flights: (commit, shift onto the current plan clock [s]) pairs.
         from_s: when the own plan's separation check starts (see ``clip_from``).
-        until_s: now + the reaction horizon [s]; a flight gone by ``from_s`` is left out.
+        until_s: now + the reaction horizon [s]; a moving flight gone by ``from_s`` is left out.
     """
-    if not until_s > from_s:
-        return []
     out = []
     for commit, shift in flights:
         traj = commit_trajectory(commit, shift)
+        parked = traj.arrive_s <= until_s
+        if not parked and not until_s > from_s:
+            continue
         limited = Trajectory(traj.uav_id, traj.waypoints, speed_m_s=traj.speed_m_s,
-                             depart_s=traj.depart_s, until_s=until_s)
+                             depart_s=traj.depart_s, until_s=math.inf if parked else until_s)
         out.append(clip_from(limited, from_s))
     return out
+
+
+def hovering_off_plan(
+    uav: str,
+    expected_enu: Sequence[float],
+    seen_enu: Sequence[float],
+    speed_m_s: float,
+    margin_m: float,
+    at_s: float,
+) -> Trajectory | None:
+    """A member that hovers away from where its commit puts it now, as an obstacle held there
+    for all time from ``at_s``; None while it flies its commit (or moves at all).
+
+    Its commit is then not what it flies: its upload was refused or failed, or every plan it
+    made since was refused, and it waits where it is. Its peers plan around the commit and
+    may fly through the UAV itself (seen: 0.02 m, 20 UAVs at x1, a lower-priority UAV whose
+    uploads the gate refused for 30 s while a higher one crossed its start). A hovering UAV
+    does not react, so it is not limited to the reaction horizon.
+
+    Args:
+        expected_enu: where its latest commit says it is now [m].
+        seen_enu: where its latest State says it is [m].
+        speed_m_s: its horizontal speed from that State [m/s].
+        margin_m: how far off its commit counts (``agent.deviation_margin_m``) [m].
+        at_s: now, on the plan clock [s].
+    """
+    if speed_m_s > 1.0 or math.dist(expected_enu[:2], seen_enu[:2]) <= margin_m:
+        return None
+    here = [float(seen_enu[0]), float(seen_enu[1]), float(expected_enu[2])]
+    return Trajectory(uav, np.array([here, here]), speed_m_s=1.0, depart_s=at_s)
 
 
 def close_at_departure(

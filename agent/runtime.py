@@ -73,6 +73,7 @@ link returns it plans afresh from where the vehicle really is.
 from __future__ import annotations
 
 import asyncio
+import collections
 import contextlib
 import dataclasses
 import logging
@@ -110,6 +111,7 @@ from agent.horizon import (
     commits_conflict,
     escape_obstacles,
     horizon_mission_s,
+    hovering_off_plan,
     lasting_commits,
     reaction_obstacles,
 )
@@ -182,7 +184,14 @@ _REFUSED_RETRY_S = 0.5
 _LEAD_S = 1.5
 """An in-flight mission's first item is where the plan will be this long after departure [s]."""
 _REPLAN_AHEAD_S = 0.3
-"""A replan in flight starts where the vehicle will be this long from now [s, wall]."""
+"""A replan in flight starts where the vehicle will be this long from now [s, wall], or, after
+slow plans, ``_AHEAD_PER_PLAN`` times the slowest of the last few (up to ``_REPLAN_AHEAD_MAX_S``):
+a plan that takes longer than its lead starts behind the vehicle, which has flown on along its
+old path; where the new path bends away from it the vehicle is then off its schedule at once,
+and replans again (245 deviation replans in one 20-UAV run on 2 cores, plans of 1.5-6 s)."""
+_AHEAD_PER_PLAN = 1.5
+_REPLAN_AHEAD_MAX_S = 3.0
+_PLAN_TIMES_KEPT = 3
 _ARRIVED_M = 5.0
 _POSITION_STALE_S = 1.0
 """A position sample older than this says nothing about deviation [s, wall] (PX4 sends 50 Hz)."""
@@ -246,9 +255,15 @@ class Agent:
         """Recent commits per peer and epoch: what lower-priority members may be flying."""
         self._reaction: tuple[int, int, tuple[Trajectory, ...]] | None = None
         """(epoch, revision, lower-priority flights) the own latest plan was made against."""
+        self._parked: tuple[int, int, tuple[Trajectory, ...]] | None = None
+        self._hover_replans_s: dict[str, float] = {}
+        """When a lower UAV hovering off its plan last made this one replan [protocol s]."""
+        """Lower-priority UAVs parked at their slots that the own latest plan went around."""
         self._escape: tuple[int, int, tuple[str, ...], float] | None = None
         """(epoch, revision, uavs, open_s) of an escape plan (see ``escape_obstacles``)."""
         self._settle_until_s = -math.inf
+        self._plan_walls: collections.deque[float] = collections.deque(maxlen=_PLAN_TIMES_KEPT)
+        """Wall time of the latest own plans [s] (how far ahead the next one must start)."""
         self._last_tick_s: float | None = None
         self.go_received = False
         self.launched = False
@@ -530,6 +545,12 @@ class Agent:
                 self._act(self.machine.notify_state(msg, now))
                 if was_ready != (msg.uav in self._participants()):
                     self._feed_live()
+                if self._hover_across_own(msg.uav, now):
+                    log.info("%s: %s hovers off its plan across the own: replanning", self.me,
+                             msg.uav)
+                    self.events.emit("peer_off_plan", uav=msg.uav)
+                    self._force_replan = True
+                    self._round_changed.set()
             return
         if isinstance(msg, PlanCommit):
             if msg.uav == self.me:
@@ -688,6 +709,29 @@ class Agent:
         return [commit_trajectory(c, self._commit_shift(c))
                 for c in lasting_commits(rnd.members, self.me, current, self.last_commit)]
 
+    def _hover_across_own(self, uav: str, now_s: float) -> bool:
+        """Whether lower-priority ``uav`` hovers off its plan near the own remaining path.
+
+        Prioritised planning has no rule for it (a lower UAV never makes a higher one replan),
+        so this is one more replan trigger, rate-limited like the deviation replan: at most
+        one per peer every ``_DEVIATION_COOLDOWN_S``.
+        """
+        cur, own = self.machine.current, self.own
+        if cur is None or own is None or self.arrived or self.me not in cur.members \
+                or uav not in cur.members[cur.members.index(self.me) + 1:] \
+                or now_s - self._hover_replans_s.get(uav, -math.inf) < _DEVIATION_COOLDOWN_S:
+            return False
+        held = self._hovering_off_plan([uav])
+        if not held:
+            return False
+        from_s = max(self._plan_now(), own.depart_s)
+        d_m, _ = min_separation(clip_from(own, from_s), held[0])
+        p = self.mission.planner
+        if d_m >= self.mission.scene.safe_distance_m + 0.5 * p.separation_margin_m:
+            return False
+        self._hover_replans_s[uav] = now_s
+        return True
+
     def _non_member_conflicts(self, commit: PlanCommit) -> bool:
         """Whether a non-member's new commit comes within d_s of the own plan (it will not
         replan around this UAV, so this UAV must replan around it)."""
@@ -747,7 +791,29 @@ class Agent:
             for c in self.commit_log.flying(uav, now, a.reaction_horizon_s)
         ]
         until_s = max(self._plan_now(), 0.0) + horizon_s
-        return reaction_obstacles(flights, from_s, until_s)
+        return reaction_obstacles(flights, from_s, until_s) + self._hovering_off_plan(
+            rnd.members[rnd.rank + 1:])
+
+    def _hovering_off_plan(self, uavs: Sequence[str]) -> list[Trajectory]:
+        """Those of ``uavs`` that hover away from their latest commit, held where they are
+        (:func:`agent.horizon.hovering_off_plan`); only in flight and from fresh States."""
+        now_s, plan_now = self._proto_now(), self._plan_now()
+        if plan_now < 0.0:
+            return []  # before the epoch's departure everybody hovers at its plan's start
+        out = []
+        for uav in uavs:
+            peer, commit = self.peers.get(uav), self.last_commit.get(uav)
+            if peer is None or commit is None or now_s - peer.received_s > 1.0 \
+                    or not peer.state.vehicle_link_up:
+                continue
+            expected = [float(x) for x in commit_trajectory(
+                commit, self._commit_shift(commit)).position_at(plan_now)]
+            held = hovering_off_plan(uav, expected, peer.state.position_enu,
+                                     math.hypot(*peer.state.velocity_enu[:2]),
+                                     self.mission.agent.deviation_margin_m, plan_now)
+            if held is not None:
+                out.append(held)
+        return out
 
     def _gate_obstacles(self, rnd: PlanningRound, from_s: float) -> list[Trajectory]:
         """What the safety gate checks: the planner's obstacles now, and the lower-priority
@@ -756,6 +822,8 @@ class Agent:
         own = rnd.own
         if own is None:
             return out
+        if self._parked is not None and self._parked[:2] == (rnd.epoch, own.revision):
+            out += [clip_from(t, from_s) for t in self._parked[2]]
         if self._escape is not None and self._escape[:2] == (rnd.epoch, own.revision):
             out = escape_obstacles(out, self._escape[2], self._escape[3])
         if self._reaction is not None and self._reaction[:2] == (rnd.epoch, own.revision):
@@ -828,14 +896,20 @@ class Agent:
             start, depart_s = decision.positions[self.me], 0.0
             moving = decision.airborne.get(self.me, False) and self._speed_m_s() > 1.0
         else:
-            snap = self._snapshot(self.me, _REPLAN_AHEAD_S)
+            ahead_s = self._replan_ahead_s()
+            snap = self._snapshot(self.me, ahead_s)
             assert snap is not None
             start = (snap.position_enu[0], snap.position_enu[1])
-            depart_s = now + _REPLAN_AHEAD_S * self.clock.speedup
+            depart_s = now + ahead_s * self.clock.speedup
             moving = self._speed_m_s() > 1.0
         if not moving:
             depart_s += self.mission.scene.speed_m_s / (2 * _ACCEL_M_S2)
         return start, depart_s + self._climb_s()
+
+    def _replan_ahead_s(self) -> float:
+        """How far ahead of now a replan in flight starts [s, wall] (``_REPLAN_AHEAD_S``)."""
+        slowest_s = max(self._plan_walls, default=0.0)
+        return min(_REPLAN_AHEAD_MAX_S, max(_REPLAN_AHEAD_S, _AHEAD_PER_PLAN * slowest_s))
 
     def _climb_s(self) -> float:
         """How long until the vehicle is at cruise altitude, if it is not yet [mission s]."""
@@ -876,11 +950,19 @@ class Agent:
             parked = np.array([[*target, scene.cruise_altitude_m]] * 2)
             self._commit(rnd, decision, Trajectory(self.me, parked, speed_m_s=scene.speed_m_s,
                                                    depart_s=depart_s), 0.0)
+            if self.arrived:  # at the target of this plan too (sim waits for it after a plan)
+                self.events.emit("target_reached", uav=self.me, epoch=rnd.epoch)
             return
         task = own_task(decision, self.me, start, depart_s)
         from_s = self._check_from(depart_s)
         others = self._obstacles(rnd, from_s)
         lower = self._reaction_set(rnd, from_s)
+        # A lower-priority UAV parked at its slot does not react (horizon.reaction_obstacles):
+        # it is planned around like a higher one, and escaped from if already too close, never
+        # relaxed away (a relaxed parked uav14 was flown through at 0.65 m, 20 UAVs at x1).
+        at_slots = [o for o in lower if math.isinf(o.until_s)]
+        others += at_slots
+        lower = [o for o in lower if not math.isinf(o.until_s)]
         close = close_at_departure(lower, (*start, scene.cruise_altitude_m), depart_s,
                                    scene.safe_distance_m)
         if close:
@@ -913,6 +995,7 @@ class Agent:
         else:
             escape = []
         plan_time_s = time.perf_counter() - t0
+        self._plan_walls.append(plan_time_s)
         if result.trajectory is None:
             reasons = "; ".join(f"{v.kind}: {v.detail}" for v in result.violations)
             log.warning("%s: epoch %d plan infeasible: %s", self.me, rnd.epoch, reasons)
@@ -922,6 +1005,7 @@ class Agent:
         self._commit(rnd, decision, result.trajectory, plan_time_s)
         assert rnd.own is not None
         self._reaction = (rnd.epoch, rnd.own.revision, tuple(lower))
+        self._parked = (rnd.epoch, rnd.own.revision, tuple(at_slots))
         self._escape = (rnd.epoch, rnd.own.revision, tuple(escape), open_s)
         # Higher-priority commits that arrived while planning were not in ``others``.
         own = rnd.own

@@ -15,6 +15,7 @@ from agent.horizon import (
     commits_conflict,
     escape_obstacles,
     horizon_mission_s,
+    hovering_off_plan,
     lasting_commits,
     reaction_obstacles,
 )
@@ -102,6 +103,24 @@ def test_reaction_obstacles_exist_only_up_to_the_horizon() -> None:
     assert clipped.depart_s == 10.0 and clipped.until_s == 40.0
 
 
+def test_a_lower_uav_parked_at_its_slot_stays_an_obstacle_beyond_the_horizon() -> None:
+    """uav2 reached its slot at (300, 0) 10 s ago; my replanned path passes there at 30 s, far
+    beyond now + H = 22 s. A moving flight would be left to react; a parked one has nowhere to
+    go, so it counts for all time (and a path around it is still found)."""
+    mine = Trajectory("uav1", np.array([[0.0, 0.0, 30.0], [600.0, 0.0, 30.0]]), speed_m_s=10.0,
+                      depart_s=20.0)
+    parked = commit("uav2", 1, 0, [(200.0, 0.0), (300.0, 0.0)], depart_s=0.0)  # arrives at 10 s
+    moving = commit("uav3", 1, 0, [(300.0, -300.0), (300.0, 300.0)], depart_s=-20.0)
+    obstacles = reaction_obstacles([(parked, 0.0), (moving, 0.0)], from_s=20.0, until_s=22.0)
+    assert [(o.uav_id, o.until_s) for o in obstacles] == [("uav2", math.inf), ("uav3", 22.0)]
+    assert [v.kind for v in check_trajectory(SCENE, mine, None, obstacles)] == ["separation"]
+    assert reaction_obstacles([(parked, 0.0)], from_s=30.0, until_s=22.0)[0].until_s == math.inf
+    around = plan_own(SCENE, UavTask("uav1", (0.0, 0.0), (600.0, 0.0), depart_s=20.0), None,
+                      obstacles, PlannerParams(particles=30, iterations=60), seed=3)
+    assert around.trajectory is not None, around.violations
+    assert min_separation(around.trajectory, obstacles[0])[0] >= 20.0
+
+
 def test_too_close_at_departure_names_the_uav() -> None:
     near = reaction_obstacles([(commit("uav3", 1, 0, [(10.0, 5.0), (400.0, 5.0)]), 0.0),
                                (commit("uav4", 1, 0, [(0.0, 80.0), (400.0, 80.0)]), 0.0)],
@@ -168,3 +187,19 @@ def test_commits_conflict_only_after_both_departed() -> None:
     assert not commits_conflict(mine, passed, 20.0)
     later = commit("uav1", 3, 1, [(0.0, 5.0), (400.0, 5.0)], depart_s=10.0, priority=0)
     assert commits_conflict(mine, later, 20.0)  # at (100, 5) at 20 s, where uav2 leaves
+
+
+def test_a_uav_hovering_away_from_its_commit_is_held_where_it_is() -> None:
+    """uav10's uploads were refused, so it hovers at (80, 20) while its commit says it is
+    250 m on; a higher-priority plan through (80, 20) must see it, for all time."""
+    held = hovering_off_plan("uav10", [330.0, 20.0, 30.0], [80.0, 20.0, 30.5], 0.2, 15.0, 40.0)
+    assert held is not None and held.until_s == math.inf and held.depart_s == 40.0
+    assert np.allclose(held.position_at(1e6), [80.0, 20.0, 30.0])
+    crossing = Trajectory("uav6", np.array([[-80.0, 20.0, 30.0], [400.0, 20.0, 30.0]]),
+                          speed_m_s=10.0, depart_s=40.0)
+    assert [v.kind for v in check_trajectory(SCENE, crossing, None, [held])] == ["separation"]
+    # on its commit (within the margin), or moving: it flies, and reacts
+    assert hovering_off_plan("uav10", [90.0, 20.0, 30.0], [80.0, 20.0, 30.0], 0.2, 15.0, 40.0) \
+        is None
+    assert hovering_off_plan("uav10", [330.0, 20.0, 30.0], [80.0, 20.0, 30.0], 6.0, 15.0, 40.0) \
+        is None
