@@ -956,6 +956,7 @@ class Agent:
         task = own_task(decision, self.me, start, depart_s)
         from_s = self._check_from(depart_s)
         others = self._obstacles(rnd, from_s)
+        planned_against = {c.uav: c.revision for c in rnd.constraints()}
         lower = self._reaction_set(rnd, from_s)
         # A lower-priority UAV parked at its slot does not react (horizon.reaction_obstacles):
         # it is planned around like a higher one, and escaped from if already too close, never
@@ -1007,9 +1008,12 @@ class Agent:
         self._reaction = (rnd.epoch, rnd.own.revision, tuple(lower))
         self._parked = (rnd.epoch, rnd.own.revision, tuple(at_slots))
         self._escape = (rnd.epoch, rnd.own.revision, tuple(escape), open_s)
-        # Higher-priority commits that arrived while planning were not in ``others``.
+        # Higher-priority commits that arrived while planning were not in ``others``; those
+        # that were are kept at d_s by the plan (judging them again at d_s + half the margin
+        # replanned a UAV squeezed beside a neighbour's slot every 1.5 s for 50 s).
         own = rnd.own
-        if own is not None and any(self._conflicts(own, c) for c in rnd.constraints()):
+        if own is not None and any(self._conflicts(own, c) for c in rnd.constraints()
+                                   if planned_against.get(c.uav) != c.revision):
             self._force_replan = True
 
     def _commit(self, rnd: PlanningRound, decision: RoundDecision, traj: Trajectory,
