@@ -159,8 +159,11 @@ _POLL_S = 0.05
 _TICK_S = 0.1
 """Epoch timers are polled this often (the machine asks >= 10 Hz; pending announcements are
 polled exactly when due, see ``_tick``) [s, wall]."""
-_IDLE_POLL_S = 0.25
-"""Poll period of what only time can change while nothing happens (the launch wait) [s]."""
+_IDLE_POLL_S = 1.0
+"""Tick period while not taking part in rounds (waiting, taking off) [s, wall]."""
+_LAUNCH_POLL_S = 2.0
+"""Longest wait between two looks at the launch condition; every input that can make it due
+wakes the wait at once, and so does the end of ``launch_wait_s`` [s, wall]."""
 _IDLE_STATE_PERIOD_S = 2.0
 """State period while idle (waiting, holding, arrived): nothing in it moves but the sequence
 number, every change of status goes out at once, and liveliness does not depend on it. Every
@@ -278,6 +281,8 @@ class Agent:
         self._last_deviation_s = -math.inf
         self._round_changed = asyncio.Event()
         self._launch_inputs = asyncio.Event()
+        self._state_busy = asyncio.Event()
+        """Set when this agent may stop being idle (a status, an epoch): State at full rate."""
         """Set by what can make the launch due: a token, a peer's State, a go."""
         self._seq = 0
         self._bus: Bus | None = None
@@ -538,8 +543,8 @@ class Agent:
             before = self.peers.get(msg.uav)
             if before is not None and before.state.vehicle_link_up != msg.vehicle_link_up:
                 self.events.emit("peer_vehicle_link", uav=msg.uav, up=msg.vehicle_link_up)
-            if msg.uav not in self.peers:
-                self._launch_inputs.set()
+            if before is None or before.state.status != msg.status:
+                self._launch_inputs.set()  # a new peer, or one that took off (swarm flying)
             self.peers[msg.uav] = _Peer(msg, now)
             if self.status in _READY:
                 self._act(self.machine.notify_state(msg, now))
@@ -656,6 +661,7 @@ class Agent:
     def _adopt(self, adopt: Adopt) -> None:
         ann = adopt.announce
         self._excluded_s = None
+        self._state_busy.set()  # peers see the new digest at the full rate
         for uav in ann.members:
             self.ghosts.pop(uav, None)  # a member again: its commits count from now on
         decision = decide(self.mission, ann)
@@ -1169,14 +1175,17 @@ class Agent:
         await self._fly(vehicle)
 
     async def _wait_launch_inputs(self, done: Callable[[], bool], timeout_s: float) -> None:
-        """Until ``done()`` holds (checked at every launch input, and every ``_IDLE_POLL_S`` for
-        the launch wait) or ``timeout_s`` has passed [s, wall]."""
+        """Until ``done()`` holds (checked at every launch input, when ``launch_wait_s`` runs
+        out, and every ``_LAUNCH_POLL_S`` in case) or ``timeout_s`` has passed [s, wall]."""
         deadline_s = time.monotonic() + timeout_s
         while not done() and time.monotonic() < deadline_s:
             self._launch_inputs.clear()
+            wait_s = min(_LAUNCH_POLL_S, max(0.0, deadline_s - time.monotonic()))
+            until_wait_s = self.started_s + self.mission.agent.launch_wait_s - self._proto_now()
+            if until_wait_s >= 0.0:
+                wait_s = min(wait_s, until_wait_s + 0.01)
             with contextlib.suppress(TimeoutError):
-                remaining_s = max(0.0, deadline_s - time.monotonic())
-                async with asyncio.timeout(min(_IDLE_POLL_S, remaining_s)):
+                async with asyncio.timeout(wait_s):
                     await self._launch_inputs.wait()
 
     def _peer_states_known(self) -> bool:
@@ -1218,10 +1227,12 @@ class Agent:
         while not (vehicle.state.in_air and vehicle.state.relative_altitude_m >= cruise_m):
             await asyncio.sleep(_POLL_S)
 
-    def _note_resume(self) -> None:
-        """After a pause of the event loop (the process was stopped), distrust telemetry."""
+    def _note_resume(self, period_s: float) -> None:
+        """After a pause of the event loop (the process was stopped), distrust telemetry.
+
+        A tick ``_RESUME_GAP_S`` later than its period was a pause."""
         now = self._proto_now()
-        if self._last_tick_s is not None and now - self._last_tick_s > _RESUME_GAP_S:
+        if self._last_tick_s is not None and now - self._last_tick_s > period_s + _RESUME_GAP_S:
             self._settle_until_s = now + _RESUME_SETTLE_S
             self.events.emit("resumed", gap_s=round(now - self._last_tick_s, 3))
         self._last_tick_s = now
@@ -1230,6 +1241,7 @@ class Agent:
         """Change the status and tell the peers at once (it decides who plans in an epoch)."""
         if status != self.status:
             self.status = status
+            self._state_busy.set()
             if self._vehicle is not None:
                 self._vehicle.set_idle(status in _IDLE)  # a hovering UAV needs no 10 Hz position
             self._publish(keys.Topic.STATE, self._state_message())
@@ -1291,12 +1303,15 @@ class Agent:
         period_s = 1.0 / self.mission.agent.state_rate_hz
         while True:
             self._publish(keys.Topic.STATE, self._state_message())
-            waited_s = 0.0
-            while True:  # idle: skip publications, but resume the full rate as soon as not
+            if not self._state_idle():
                 await asyncio.sleep(period_s)
-                waited_s += period_s
-                if not self._state_idle() or waited_s >= _IDLE_STATE_PERIOD_S - 1e-9:
-                    break
+                continue
+            # idle: one State per idle period, but the full rate again as soon as not idle
+            # (a new status or epoch sets the event; no wake-ups in between)
+            self._state_busy.clear()
+            with contextlib.suppress(TimeoutError):
+                async with asyncio.timeout(_IDLE_STATE_PERIOD_S):
+                    await self._state_busy.wait()
 
     def _state_idle(self) -> bool:
         """Waiting, holding or arrived, and no epoch adopted in the last few seconds."""
@@ -1334,7 +1349,7 @@ class Agent:
             due_s = self.machine.next_deadline_s() if self.status in _READY else None
             wait_s = period_s if due_s is None else due_s - self._proto_now() + 1e-3
             await asyncio.sleep(wait_s if 0.0 < wait_s < period_s else period_s)
-            self._note_resume()
+            self._note_resume(period_s)
             # The live set is fed on every tick, not only on events: a duplicated id that
             # resolves (one of two tokens goes) changes the participants without an event.
             # (When ready, feeding it also polls the epoch timers.)

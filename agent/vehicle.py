@@ -92,7 +92,7 @@ _BUSY_MAX_BACKOFF_S = 0.4
 _STALLED_BACKOFF_S = 2.5
 """Pause after a transfer timed out with the link up: a vehicle drops a stalled transfer after
 a protocol timeout (PX4: 5 s after it began); retrying at once would meet it still open."""
-_WATCHDOG_PERIOD_S = 0.25
+_WATCHDOG_PERIOD_S = 0.5
 _UNUSED_STREAM_RATE_HZ = 1.0
 """Rate asked for the streams the agent does not read: PX4 sends ATTITUDE at 100 Hz and
 ATTITUDE_QUATERNION at 50 Hz on an onboard link, each message parsed by MAVSDK [Hz]."""
