@@ -164,11 +164,11 @@ _IDLE_POLL_S = 1.0
 _LAUNCH_POLL_S = 2.0
 """Longest wait between two looks at the launch condition; every input that can make it due
 wakes the wait at once, and so does the end of ``launch_wait_s`` [s, wall]."""
-_IDLE_STATE_PERIOD_S = 2.0
+_IDLE_STATE_PERIOD_S = 5.0
 """State period while idle (waiting, holding, arrived): nothing in it moves but the sequence
-number, every change of status goes out at once, and liveliness does not depend on it. Every
-State costs each of 19 peers a Zenoh delivery and a wake of its loop: at 1 s, 19 idle agents
-used 2.30 % of a core each, at 2 s 1.83 % (``python -m bench.idle``) [s, wall]."""
+number; a change of status, epoch or vehicle link goes out at once, and liveliness does not
+depend on it. Every State costs each of 19 peers a Zenoh delivery and a wake of its loop
+(``python -m bench.idle``: 20 idle agents, see the README) [s, wall]."""
 _IDLE = frozenset({Status.WAITING, Status.HOLDING, Status.ARRIVED})
 _TRIM_PERIOD_S = 30.0
 """How often the heaps' free pages go back to the OS in flight (:mod:`agent.memory`) [s]."""
@@ -1264,6 +1264,7 @@ class Agent:
             if vs.link_ok != link_up:
                 link_up = vs.link_ok
                 self.events.emit("vehicle_link", up=link_up)
+                self._state_busy.set()  # the peers hear of it now, not at the next idle State
             pos = self._enu(vs)
             if pos is None or self.decision is None or self.own is None:
                 continue
