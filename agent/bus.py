@@ -31,7 +31,6 @@ import zenoh
 from agent.messages import MAX_MESSAGE_BYTES, DropCounter, RejectReason
 
 __all__ = [
-    "KEEP_ALIVE_BUDGET",
     "Bus",
     "BusConfig",
     "BusError",
@@ -39,7 +38,6 @@ __all__ = [
     "Mailbox",
     "Subscription",
     "Token",
-    "keep_alives_per_lease",
     "new_instance_id",
 ]
 
@@ -50,26 +48,6 @@ T = TypeVar("T")
 
 class BusError(Exception):
     """The bus could not be opened or a remote interaction failed."""
-
-
-KEEP_ALIVE_BUDGET = 40
-"""Keep-alive messages an idle agent sends per lease, over all its links (see below)."""
-
-
-def keep_alives_per_lease(links: int) -> int:
-    """Keep-alives per lease on each link for a node with ``links`` peers: 4, fewer in a
-    large mesh, never below 2.
-
-    In a full mesh an idle node sends ``links x keep_alive`` keep-alives per lease and
-    receives as many, and at 19 peers they were most of an idle agent's CPU (Zenoh's threads
-    1.4-1.9 % of a core at 4 per lease, 0.7 % at 2; ``python -m bench.idle``). Fewer per
-    lease leave less slack before a late one drops the link (a quarter of the lease at 4,
-    half at 2), which matters on a starved machine and little on a UAV's own computer; small
-    swarms keep Zenoh's default of 4.
-    """
-    if links <= 0:
-        return 4
-    return max(2, min(4, KEEP_ALIVE_BUDGET // links))
 
 
 @dataclass(frozen=True)
@@ -89,7 +67,7 @@ class BusConfig:
     """``transport/link/tx/lease``: how long this node may stay silent before its peers drop it
     [s]. None keeps the config file's value."""
     keep_alive: int = 4
-    """Keep-alive messages per lease (see :func:`keep_alives_per_lease`)."""
+    """Keep-alive messages per lease."""
     connect_retry_s: tuple[float, float] | None = (0.25, 1.0)
     """(first, longest) interval between attempts to reach a ``connect`` endpoint that is not up
     [s]; Zenoh's default (1 s growing to 4 s) would delay a join after a peer restart or a

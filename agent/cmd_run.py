@@ -10,7 +10,7 @@ import signal
 import sys
 from pathlib import Path
 
-from agent.bus import BusConfig, BusError, keep_alives_per_lease
+from agent.bus import BusConfig, BusError
 from agent.clock import MissionClock
 from agent.config import MissionError
 from agent.errors import ConnectFailed, VehicleError
@@ -51,7 +51,6 @@ async def _main(args: argparse.Namespace) -> int:
         listen=tuple(args.listen), connect=tuple(args.connect), config_file=args.zenoh,
         multicast_scouting=True if args.multicast else (None if args.zenoh else False),
         lease_s=mission.agent.lease_s,
-        keep_alive=keep_alives_per_lease(max(len(mission.fleet), mission.agent.min_fleet) - 1),
     )
     clock = MissionClock(args.clock_epoch, args.speedup, args.clock_skew_s)
     agent = Agent(mission, AgentOptions(args.uav_id, args.vehicle, bus, clock, args.events))

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import itertools
 import os
 import signal
 import socket
@@ -23,16 +22,7 @@ from typing import TypeVar
 import pytest
 
 from agent import keys
-from agent.bus import (
-    KEEP_ALIVE_BUDGET,
-    Bus,
-    BusConfig,
-    BusError,
-    LivelinessChange,
-    Subscription,
-    keep_alives_per_lease,
-    new_instance_id,
-)
+from agent.bus import Bus, BusConfig, BusError, LivelinessChange, Subscription, new_instance_id
 from agent.keys import Topic
 from agent.membership import LiveSet, Membership, MembershipEvent, unseen_announcers
 from agent.messages import Decoder, State, Status, encode
@@ -407,13 +397,3 @@ def test_unseen_announcers_are_named_by_live_peers_only() -> None:
     assert unseen_announcers(fresh, live, "uav4") == {"uav1"}
     assert unseen_announcers(fresh, live | {"uav1"}, "uav4") == set()
     assert unseen_announcers([("uav2", "uav1")], live, "uav1") == set()  # that is me
-
-
-def test_keep_alives_per_lease_shrink_with_the_mesh_but_never_below_two() -> None:
-    assert [keep_alives_per_lease(n) for n in (0, 1, 3, 9, 10, 11, 13, 19, 99)] == [
-        4, 4, 4, 4, 4, 3, 3, 2, 2]
-    counts = [keep_alives_per_lease(n) for n in range(1, 200)]
-    assert all(a >= b for a, b in itertools.pairwise(counts))  # more peers, never more
-    for links, k in enumerate(counts, start=1):
-        assert 2 <= k <= 4
-        assert k == 2 or links * k <= KEEP_ALIVE_BUDGET  # within the budget unless at the floor
