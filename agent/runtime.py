@@ -164,11 +164,13 @@ _IDLE_POLL_S = 1.0
 _LAUNCH_POLL_S = 2.0
 """Longest wait between two looks at the launch condition; every input that can make it due
 wakes the wait at once, and so does the end of ``launch_wait_s`` [s, wall]."""
-_IDLE_STATE_PERIOD_S = 5.0
+_IDLE_STATE_PERIOD_S = 2.0
 """State period while idle (waiting, holding, arrived): nothing in it moves but the sequence
 number; a change of status, epoch or vehicle link goes out at once, and liveliness does not
 depend on it. Every State costs each of 19 peers a Zenoh delivery and a wake of its loop
-(``python -m bench.idle``: 20 idle agents, see the README) [s, wall]."""
+(``python -m bench.idle``, see the README). With 5 s two 20-UAV runs at x1 fell apart
+(vehicle links and Zenoh peers lost, load 66-96); the cause is not proven (the announcer
+extrapolated idle States up to 5 s old, fixed in ``_snapshot``), so 2 s again [s, wall]."""
 _IDLE = frozenset({Status.WAITING, Status.HOLDING, Status.ARRIVED})
 _TRIM_PERIOD_S = 30.0
 """How often the heaps' free pages go back to the OS in flight (:mod:`agent.memory`) [s]."""
@@ -641,6 +643,10 @@ class Agent:
                 return None
             pos, vel = peer.state.position_enu, peer.state.velocity_enu
             age, airborne = now - peer.received_s, pos[2] > _AIRBORNE_UP_M
+            if peer.state.status in _IDLE:
+                # It hovers (or waits): an idle State can be an idle period old, and the
+                # velocity it carries was the vehicle's at a status change, not since.
+                vel = (0.0, 0.0, 0.0)
         dt = (ahead_s + age) * self.clock.speedup
         predicted = (pos[0] + vel[0] * dt, pos[1] + vel[1] * dt, pos[2])
         flying = self.last_commit.get(uav)
