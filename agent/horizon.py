@@ -33,6 +33,7 @@ from planners.safety import min_separation
 from planners.scene import Trajectory
 
 __all__ = [
+    "HOVER_SPEED_M_S",
     "CommitLog",
     "align_shift",
     "close_at_departure",
@@ -171,6 +172,10 @@ def reaction_obstacles(
     return out
 
 
+HOVER_SPEED_M_S = 1.0
+"""A UAV slower than this hovers (``hovering_off_plan``) [m/s]."""
+
+
 def hovering_off_plan(
     uav: str,
     expected_enu: Sequence[float],
@@ -195,7 +200,7 @@ def hovering_off_plan(
         margin_m: how far off its commit counts (``agent.deviation_margin_m``) [m].
         at_s: now, on the plan clock [s].
     """
-    if speed_m_s > 1.0 or math.dist(expected_enu[:2], seen_enu[:2]) <= margin_m:
+    if speed_m_s > HOVER_SPEED_M_S or math.dist(expected_enu[:2], seen_enu[:2]) <= margin_m:
         return None
     here = [float(seen_enu[0]), float(seen_enu[1]), float(expected_enu[2])]
     return Trajectory(uav, np.array([here, here]), speed_m_s=1.0, depart_s=at_s)

@@ -105,6 +105,7 @@ from agent.epoch import (
 from agent.errors import VehicleError
 from agent.events import EventLog
 from agent.horizon import (
+    HOVER_SPEED_M_S,
     CommitLog,
     align_shift,
     close_at_departure,
@@ -261,9 +262,9 @@ class Agent:
         self._reaction: tuple[int, int, tuple[Trajectory, ...]] | None = None
         """(epoch, revision, lower-priority flights) the own latest plan was made against."""
         self._parked: tuple[int, int, tuple[Trajectory, ...]] | None = None
+        """Lower-priority UAVs parked at their slots that the own latest plan went around."""
         self._hover_replans_s: dict[str, float] = {}
         """When a lower UAV hovering off its plan last made this one replan [protocol s]."""
-        """Lower-priority UAVs parked at their slots that the own latest plan went around."""
         self._escape: tuple[int, int, tuple[str, ...], float] | None = None
         """(epoch, revision, uavs, open_s) of an escape plan (see ``escape_obstacles``)."""
         self._settle_until_s = -math.inf
@@ -283,9 +284,9 @@ class Agent:
         self._last_deviation_s = -math.inf
         self._round_changed = asyncio.Event()
         self._launch_inputs = asyncio.Event()
+        """Set by what can make the launch due: a token, a peer's State, a go."""
         self._state_busy = asyncio.Event()
         """Set when this agent may stop being idle (a status, an epoch): State at full rate."""
-        """Set by what can make the launch due: a token, a peer's State, a go."""
         self._seq = 0
         self._bus: Bus | None = None
         self._vehicle: Vehicle | None = None
@@ -815,13 +816,13 @@ class Agent:
         out = []
         for uav in uavs:
             peer, commit = self.peers.get(uav), self.last_commit.get(uav)
+            speed_m_s = math.hypot(*peer.state.velocity_enu[:2]) if peer is not None else 0.0
             if peer is None or commit is None or now_s - peer.received_s > 1.0 \
-                    or not peer.state.vehicle_link_up:
-                continue
+                    or not peer.state.vehicle_link_up or speed_m_s > HOVER_SPEED_M_S:
+                continue  # (moving: it flies; this runs for every State of a lower peer)
             expected = [float(x) for x in commit_trajectory(
                 commit, self._commit_shift(commit)).position_at(plan_now)]
-            held = hovering_off_plan(uav, expected, peer.state.position_enu,
-                                     math.hypot(*peer.state.velocity_enu[:2]),
+            held = hovering_off_plan(uav, expected, peer.state.position_enu, speed_m_s,
                                      self.mission.agent.deviation_margin_m, plan_now)
             if held is not None:
                 out.append(held)

@@ -522,6 +522,7 @@ class Vehicle:
                 self._rates_due.set()
 
     async def _try_rate(self, stream: str, rate_hz: float, level: int) -> bool:
+        """Ask ``stream`` for ``rate_hz``; False only when asking again may help (no answer)."""
         setter = getattr(self._telemetry, f"set_rate_{stream}")
         try:
             await self._command(
