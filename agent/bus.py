@@ -198,7 +198,10 @@ class Mailbox:
             return out
         max_bytes = self._bus._config.max_payload_bytes
         while len(out) < limit:
-            sample = self._subscriber.try_recv()
+            try:
+                sample = self._subscriber.try_recv()
+            except zenoh.ZError:  # the session is being replaced (reopen): its ring is gone
+                break
             if sample is None:
                 break
             if sample.kind != zenoh.SampleKind.PUT:

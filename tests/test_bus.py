@@ -310,6 +310,20 @@ async def test_mailbox_keeps_the_latest_samples_for_a_batch_drain() -> None:
         assert box.drain() == []
 
 
+async def test_a_mailbox_drains_nothing_while_its_session_is_being_replaced() -> None:
+    """``reopen`` closes the old session before it declares the ring again on the new one: a
+    drain in between found the ring deleted (zenoh.ZError), which killed an agent mid-flight
+    in the partition test."""
+    async with swarm(2) as (buses, _):
+        rx, tx = buses
+        box = rx.mailbox(keys.topic_all(MISSION, Topic.STATE))
+        seen = rx.subscribe(keys.topic_all(MISSION, Topic.STATE))
+        key = keys.uav_key(MISSION, Topic.STATE, "uav2")
+        await route_ready(tx, key, seen)
+        await asyncio.to_thread(rx._session.close)  # reopen's first step
+        assert box.drain() == []
+
+
 async def test_reopen_keeps_subscriptions_mailboxes_and_the_token_and_settles_lost_tokens() -> None:
     """A reopened session has a new Zenoh id; what was declared works again on it, the peers
     see this agent leave and come back, and a token that left meanwhile becomes a loss."""
