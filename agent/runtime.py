@@ -87,7 +87,7 @@ import numpy as np
 import pymap3d
 
 from agent import keys
-from agent.bus import Bus, BusConfig, BusError, new_instance_id
+from agent.bus import Bus, BusConfig, BusError, Mailbox, new_instance_id
 from agent.clock import MissionClock
 from agent.config import Mission
 from agent.epoch import (
@@ -173,6 +173,15 @@ depend on it. Every State costs each of 19 peers a Zenoh delivery and a wake of 
 (vehicle links and Zenoh peers lost, load 66-96); the cause is not proven (the announcer
 extrapolated idle States up to 5 s old, fixed in ``_snapshot``), so 2 s again [s, wall]."""
 _IDLE = frozenset({Status.WAITING, Status.HOLDING, Status.ARRIVED})
+_AT_ONCE = (keys.Topic.EPOCH, keys.Topic.ALLOC, keys.Topic.PLAN)
+"""Topics handled as they arrive; States are drained in batches (``_receive_states``)."""
+_IDLE_DRAIN_S = 0.5
+"""States are drained this often while idle: the peers' idle States change nothing but their
+sequence numbers, and joins and losses drain at once [s, wall]."""
+_ANSWER_S = 2.0
+"""How long after a join or loss States are drained at the fast rate [s, wall]."""
+_STATE_RING = 1024
+"""States kept between two drains (the oldest go first): 0.5 s of 100 peers at 20 Hz."""
 _TRIM_PERIOD_S = 30.0
 """How often the heaps' free pages go back to the OS in flight (:mod:`agent.memory`) [s]."""
 _DEVIATION_COOLDOWN_S = 3.0
@@ -291,6 +300,10 @@ class Agent:
         self._bus: Bus | None = None
         self._vehicle: Vehicle | None = None
         self._membership: Membership | None = None
+        self._states: Mailbox | None = None
+        """Peers' States waiting to be drained (``_receive_states``)."""
+        self._answers_until_s = 0.0
+        """Until then States are drained at the fast rate (answers to a token) [s, monotonic]."""
         self._plan_task: asyncio.Task[None] | None = None
         self._joined_s: dict[str, float] = {}
         self._excluded_s: float | None = None
@@ -372,6 +385,7 @@ class Agent:
                         # Subscribed before the token is out: the peers answer the token with
                         # their State at once, and Zenoh only sends to subscribers it knows.
                         tg.create_task(self._receive(bus), name="receive")
+                        tg.create_task(self._receive_states(bus), name="states")
                         tg.create_task(membership.run(), name="membership")
                         tg.create_task(self._notify_ready(membership, notifier), name="ready")
                         tg.create_task(self._publish_state(bus), name="state")
@@ -403,6 +417,8 @@ class Agent:
     # ------------------------------------------------------------------ inputs
 
     def _on_membership(self, event: MembershipEvent) -> None:
+        self._drain_states()  # what the peer said before it came or went comes first
+        self._answers_until_s = time.monotonic() + _ANSWER_S
         kind = {"join": "member_joined", "loss": "member_lost", "duplicate": "duplicate_id"}
         self.events.emit(kind[event.kind], uav=event.uav)
         if event.kind == "duplicate":
@@ -516,16 +532,44 @@ class Agent:
         self._act(self.machine.notify_live(self._participants(), self._proto_now()))
 
     async def _receive(self, bus: Bus) -> None:
-        sub = bus.subscribe(keys.mission_all(self.mission.name))
+        """Announcements, digests, commits and the go, each handled as it arrives."""
+        m = self.mission.name
+        sub = bus.subscribe(*(keys.topic_all(m, t) for t in _AT_ONCE), keys.go(m))
         async for key, payload in sub:
-            msg = self.decoder.decode(key, payload)
-            if msg is None:
-                rejected = self.decoder.last_rejection
-                self.events.emit("dropped", reason="invalid",
-                                 why=str(rejected.reason) if rejected is not None else "",
-                                 key=key[-64:])
-                continue
-            self._on_message(msg)
+            self._accept(key, payload)
+
+    async def _receive_states(self, bus: Bus) -> None:
+        """Peers' States, drained from a Zenoh ring every ``_TICK_S`` (``_IDLE_DRAIN_S`` while
+        idle) instead of one Python callback and loop wake-up per sample: at 20 UAVs in flight
+        each agent receives 95 States a second. Membership events drain it first, so a State
+        is never handled after the loss or join that followed it, and for ``_ANSWER_S`` after
+        one it is drained at the fast rate: peers answer a new token with their State at once,
+        and the launch waits for those answers."""
+        self._states = bus.mailbox(keys.topic_all(self.mission.name, keys.Topic.STATE),
+                                   capacity=_STATE_RING)
+        try:
+            while True:
+                self._drain_states()
+                slow = self._state_idle() and time.monotonic() >= self._answers_until_s
+                await asyncio.sleep(_IDLE_DRAIN_S if slow else _TICK_S)
+        finally:
+            self._states.close()
+            self._states = None
+
+    def _drain_states(self) -> None:
+        if self._states is not None:
+            for key, payload in self._states.drain():
+                self._accept(key, payload)
+
+    def _accept(self, key: str, payload: bytes) -> None:
+        msg = self.decoder.decode(key, payload)
+        if msg is None:
+            rejected = self.decoder.last_rejection
+            self.events.emit("dropped", reason="invalid",
+                             why=str(rejected.reason) if rejected is not None else "",
+                             key=key[-64:])
+            return
+        self._on_message(msg)
 
     def _on_message(self, msg: object) -> None:
         now = self._proto_now()
