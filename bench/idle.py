@@ -8,8 +8,10 @@ idle rate, Zenoh keep-alives to 19 peers) for as long as the window lasts. Each 
 read per thread from ``/proc`` (:func:`bench.procstat.thread_cpu`) at the start and the end of
 the window and split into the asyncio loop (``main``), Zenoh's runtime and MAVSDK's threads.
 
-Baseline, in the same process: one agent alone (fleet of 2, the other never started), which has
-the vehicle link and the loop but no peer to hear. The ratio says what 19 peers add.
+Baselines, in the same process: one agent alone (fleet of 2, the other never started), which has
+the vehicle link and the loop but no peer to hear (the ratio says what 19 peers add); and a full
+mesh of as many bare Zenoh peers (:mod:`bench.zenoh_node`: the agents' Zenoh settings, a token,
+an idle State's traffic, nothing else), which is the floor set by Zenoh's keep-alives.
 
 ``python -m bench.idle [--agents N] [--warmup S] [--window S]``
 """
@@ -91,6 +93,30 @@ def measure(agents: int, warmup_s: float, window_s: float) -> dict[str, list[flo
     return out
 
 
+def measure_mesh(nodes: int, warmup_s: float, window_s: float) -> list[float]:
+    """CPU [% of a core] of each bare Zenoh peer (:mod:`bench.zenoh_node`) in a full mesh of
+    ``nodes``, with the agents' Zenoh settings: what Zenoh costs before any agent work."""
+    with tempfile.TemporaryDirectory(prefix="bench-mesh-") as tmp:
+        ports = PortPool()
+        tcp = [ports.tcp() for _ in range(nodes)]
+        with Supervisor(Path(tmp)) as sup:
+            procs = []
+            for i in range(nodes):
+                argv = [sys.executable, "-m", "bench.zenoh_node", "--key", f"n{i}",
+                        "--listen", f"tcp/127.0.0.1:{tcp[i]}"]
+                for j in range(nodes):
+                    if j != i:
+                        argv += ["--connect", f"tcp/127.0.0.1:{tcp[j]}"]
+                procs.append(sup.start(f"node {i}", argv, f"node-{i}.log"))
+            time.sleep(warmup_s)
+            t0, before = time.monotonic(), [sum(thread_cpu(p.pid).values()) for p in procs]
+            time.sleep(window_s)
+            t1, after = time.monotonic(), [sum(thread_cpu(p.pid).values()) for p in procs]
+            if not all(p.running() for p in procs):
+                raise SystemExit(f"a Zenoh node ended during the window: see {tmp}")
+    return [100 * (b - a) / (t1 - t0) for a, b in zip(before, after, strict=True)]
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m bench.idle", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -101,6 +127,7 @@ def main(argv: list[str] | None = None) -> int:
     load0 = load_average()
     alone = measure(1, a.warmup, a.window)
     swarm = measure(a.agents, a.warmup, a.window)
+    mesh = measure_mesh(a.agents, a.warmup, a.window)
     load1 = load_average()
     print(f"\nidle CPU per agent [% of one core], window {a.window:.0f} s after {a.warmup:.0f} s; "
           f"load before {load0[0]:.2f}, after {load1[0]:.2f}")
@@ -111,6 +138,9 @@ def main(argv: list[str] | None = None) -> int:
         med, hi, lo = summary(swarm[g])
         ratio = med / base if base > 0 else float("nan")
         print(f"{g:<14} {base:8.2f} {med:10.2f} {hi:8.2f} {lo:8.2f} {ratio:7.2f}")
+    med_mesh, hi_mesh, lo_mesh = summary(mesh)
+    print(f"{'bare Zenoh':<14} {'':>8} {med_mesh:10.2f} {hi_mesh:8.2f} {lo_mesh:8.2f} "
+          f"{'':>7}   ({a.agents} Zenoh peers, the agents' settings, no agent)")
     med = statistics.median(swarm["total"])
     verdict = "met" if med <= IDLE_CPU_LIMIT_PCT else "MISSED"
     print(f"target: median <= {IDLE_CPU_LIMIT_PCT:.0f} % of a core: {verdict}")
