@@ -42,6 +42,7 @@ __all__ = [
     "horizon_mission_s",
     "hovering_off_plan",
     "lasting_commits",
+    "plan_conflicts",
     "reaction_obstacles",
 ]
 
@@ -244,7 +245,11 @@ def commits_conflict(own: PlanCommit, other: PlanCommit, safe_distance_m: float)
     Compared over all time, a peer that had passed that start earlier was a phantom conflict
     (a needless replan, once after arrival, that flew a UAV 18 m from another).
     """
+    return plan_conflicts(commit_trajectory(own), other, safe_distance_m)
+
+
+def plan_conflicts(own: Trajectory, other: PlanCommit, safe_distance_m: float) -> bool:
+    """:func:`commits_conflict` for a plan not committed yet."""
     t0_s = max(own.depart_s, other.depart_s)
-    d_m, _ = min_separation(clip_from(commit_trajectory(own), t0_s),
-                            clip_from(commit_trajectory(other), t0_s))
+    d_m, _ = min_separation(clip_from(own, t0_s), clip_from(commit_trajectory(other), t0_s))
     return d_m < safe_distance_m

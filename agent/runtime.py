@@ -114,6 +114,7 @@ from agent.horizon import (
     horizon_mission_s,
     hovering_off_plan,
     lasting_commits,
+    plan_conflicts,
     reaction_obstacles,
 )
 from agent.membership import Membership, MembershipEvent, unseen_announcers
@@ -1060,17 +1061,28 @@ class Agent:
             self.events.emit("plan_infeasible", epoch=rnd.epoch, reason=reasons)
             await asyncio.sleep(1.0)  # retried (the peers may have moved on) without spinning
             return
-        self._commit(rnd, decision, result.trajectory, plan_time_s)
+        # Higher-priority commits that arrived while planning were not in ``others``; those
+        # that were are kept at d_s by the plan (judging them again at d_s + half the margin
+        # replanned a UAV squeezed beside a neighbour's slot every 1.5 s for 50 s). One that
+        # comes within d_s is not committed: the gate would refuse the upload (all 48 refusals
+        # of a 20-UAV run were such plans), and meanwhile the peers would plan around a commit
+        # this vehicle never flies. It keeps flying its previous one, which they know. One
+        # that only eats into the margin is committed and flown, and replaced at once.
+        newer = [c for c in rnd.constraints() if planned_against.get(c.uav) != c.revision]
+        plan = result.trajectory
+        stale = sorted(c.uav for c in newer
+                       if plan_conflicts(plan, c, scene.safe_distance_m))
+        if stale:
+            log.info("%s: plan crossed by newer commits of %s: planning again", self.me, stale)
+            self.events.emit("plan_discarded", epoch=rnd.epoch, uavs=stale)
+            self._force_replan = True
+            return
+        self._commit(rnd, decision, plan, plan_time_s)
         assert rnd.own is not None
         self._reaction = (rnd.epoch, rnd.own.revision, tuple(lower))
         self._parked = (rnd.epoch, rnd.own.revision, tuple(at_slots))
         self._escape = (rnd.epoch, rnd.own.revision, tuple(escape), open_s)
-        # Higher-priority commits that arrived while planning were not in ``others``; those
-        # that were are kept at d_s by the plan (judging them again at d_s + half the margin
-        # replanned a UAV squeezed beside a neighbour's slot every 1.5 s for 50 s).
-        own = rnd.own
-        if own is not None and any(self._conflicts(own, c) for c in rnd.constraints()
-                                   if planned_against.get(c.uav) != c.revision):
+        if any(self._conflicts(rnd.own, c) for c in newer):
             self._force_replan = True
 
     def _commit(self, rnd: PlanningRound, decision: RoundDecision, traj: Trajectory,

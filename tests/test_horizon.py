@@ -17,6 +17,7 @@ from agent.horizon import (
     horizon_mission_s,
     hovering_off_plan,
     lasting_commits,
+    plan_conflicts,
     reaction_obstacles,
 )
 from agent.messages import PlanCommit
@@ -187,6 +188,10 @@ def test_commits_conflict_only_after_both_departed() -> None:
     assert not commits_conflict(mine, passed, 20.0)
     later = commit("uav1", 3, 1, [(0.0, 5.0), (400.0, 5.0)], depart_s=10.0, priority=0)
     assert commits_conflict(mine, later, 20.0)  # at (100, 5) at 20 s, where uav2 leaves
+    # The same judgement on the plan before it is committed (runtime discards such plans).
+    plan = commit_trajectory(mine)
+    assert plan_conflicts(plan, later, 20.0) and not plan_conflicts(plan, passed, 20.0)
+    assert not plan_conflicts(plan, later, 3.0)  # 3.5 m apart at the closest (20.25 s)
 
 
 def test_a_uav_hovering_away_from_its_commit_is_held_where_it_is() -> None:
