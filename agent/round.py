@@ -34,6 +34,7 @@ __all__ = [
     "commit_trajectory",
     "decide",
     "own_task",
+    "reach_after",
 ]
 
 
@@ -233,6 +234,18 @@ def commit_trajectory(commit: PlanCommit, shift_s: float = 0.0) -> Trajectory:
         speed_m_s=commit.speed_m_s,
         depart_s=commit.depart_s + shift_s,
     )
+
+
+def reach_after(traj: Trajectory, t0_s: float, point: Point2) -> float:
+    """How far from ``point`` the plan still goes after ``t0_s`` [m] (its remaining vertices,
+    including where it is at ``t0_s``).
+
+    A UAV is at its target only when its plan is: a plan can pass the target and come back to
+    it later (PSO makes such loops to lose time), and a vehicle that passed within 5 m on the
+    way out was taken to have arrived; nothing then watched it fly the loop 13 s late, across
+    a lower UAV parked at its slot (0.44 m, 20 UAVs at x1)."""
+    rest = clip_from(traj, t0_s).waypoints[:, :2]
+    return float(np.max(np.hypot(rest[:, 0] - point[0], rest[:, 1] - point[1])))
 
 
 def clip_from(traj: Trajectory, t0_s: float) -> Trajectory:

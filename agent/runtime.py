@@ -139,6 +139,7 @@ from agent.round import (
     commit_trajectory,
     decide,
     own_task,
+    reach_after,
 )
 from agent.safety_gate import ApprovedMission, UploadLimits, check_mission
 from agent.sdnotify import Notifier
@@ -1332,7 +1333,10 @@ class Agent:
             if pos is None or self.decision is None or self.own is None:
                 continue
             target = self.decision.targets.get(self.me)
-            if target is not None and not self.arrived and math.dist(pos[:2], target) <= _ARRIVED_M:
+            if (target is not None and not self.arrived
+                    and math.dist(pos[:2], target) <= _ARRIVED_M
+                    and reach_after(self.own, self._plan_now(), target)
+                    <= self.mission.agent.deviation_margin_m):
                 self.arrived = True
                 self._set_status(Status.ARRIVED)
                 self.events.emit("target_reached", uav=self.me, epoch=self.decision.epoch)

@@ -7,12 +7,20 @@ import itertools
 from pathlib import Path
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from agent.config import load_mission
 from agent.messages import EpochAnnounce, MemberSnapshot
-from agent.round import allocate_around, clip_from, decide, fleet_targets, member_targets
+from agent.round import (
+    allocate_around,
+    clip_from,
+    decide,
+    fleet_targets,
+    member_targets,
+    reach_after,
+)
 from planners.allocation import capacities, objective
 from planners.scene import Trajectory
 
@@ -74,3 +82,18 @@ def test_a_lost_uavs_slot_is_never_reassigned_and_joiners_get_free_ones() -> Non
     assert fixed["uav2"] not in without_uav2.values()
     assert all(without_uav2[u] == fixed[u] for u in ("uav1", "uav3", "uav4"))
     assert len(set(without_uav2.values())) == 5
+
+
+def test_reach_after_sees_a_loop_back_to_the_target() -> None:
+    """A plan through its target and out on a loop (uav6, 20 UAVs at x1): at the target on the
+    way out the plan still goes 90 m away, so the UAV has not arrived; on the way back it has."""
+    target = (1415.0, 26.0)
+    loop = Trajectory("uav6", np.array([[1395.0, 26.0, 30.0], [1415.0, 26.0, 30.0],
+                                        [1505.0, 26.0, 30.0], [1415.0, 26.0, 30.0]]),
+                      speed_m_s=10.0, depart_s=100.0)
+    assert reach_after(loop, 102.0, target) == 90.0  # at the target at 102 s, on the way out
+    assert reach_after(loop, 111.0, target) == pytest.approx(90.0)  # at the loop's far end
+    assert reach_after(loop, 118.0, target) == pytest.approx(20.0)  # coming back, 20 m out
+    assert reach_after(loop, 120.0, target) == pytest.approx(0.0, abs=1e-9)
+    assert reach_after(loop, 500.0, target) == pytest.approx(0.0, abs=1e-9)
+    assert reach_after(loop, 0.0, target) == 90.0  # before departure: the whole plan
