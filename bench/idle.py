@@ -93,7 +93,7 @@ def measure(agents: int, warmup_s: float, window_s: float) -> dict[str, list[flo
     return out
 
 
-def measure_mesh(nodes: int, warmup_s: float, window_s: float) -> list[float]:
+def measure_mesh(nodes: int, lease_s: float, warmup_s: float, window_s: float) -> list[float]:
     """CPU [% of a core] of each bare Zenoh peer (:mod:`bench.zenoh_node`) in a full mesh of
     ``nodes``, with the agents' Zenoh settings: what Zenoh costs before any agent work."""
     with tempfile.TemporaryDirectory(prefix="bench-mesh-") as tmp:
@@ -103,7 +103,7 @@ def measure_mesh(nodes: int, warmup_s: float, window_s: float) -> list[float]:
             procs = []
             for i in range(nodes):
                 argv = [sys.executable, "-m", "bench.zenoh_node", "--key", f"n{i}",
-                        "--listen", f"tcp/127.0.0.1:{tcp[i]}"]
+                        "--listen", f"tcp/127.0.0.1:{tcp[i]}", "--lease", str(lease_s)]
                 for j in range(nodes):
                     if j != i:
                         argv += ["--connect", f"tcp/127.0.0.1:{tcp[j]}"]
@@ -127,7 +127,8 @@ def main(argv: list[str] | None = None) -> int:
     load0 = load_average()
     alone = measure(1, a.warmup, a.window)
     swarm = measure(a.agents, a.warmup, a.window)
-    mesh = measure_mesh(a.agents, a.warmup, a.window)
+    lease_s = float(yaml.safe_load(SWARM20.read_text()).get("agent", {}).get("lease_s", 1.0))
+    mesh = measure_mesh(a.agents, lease_s, a.warmup, a.window)
     load1 = load_average()
     print(f"\nidle CPU per agent [% of one core], window {a.window:.0f} s after {a.warmup:.0f} s; "
           f"load before {load0[0]:.2f}, after {load1[0]:.2f}")
@@ -140,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{g:<14} {base:8.2f} {med:10.2f} {hi:8.2f} {lo:8.2f} {ratio:7.2f}")
     med_mesh, hi_mesh, lo_mesh = summary(mesh)
     print(f"{'bare Zenoh':<14} {'':>8} {med_mesh:10.2f} {hi_mesh:8.2f} {lo_mesh:8.2f} "
-          f"{'':>7}   ({a.agents} Zenoh peers, the agents' settings, no agent)")
+          f"{'':>7}   ({a.agents} Zenoh peers, lease {lease_s:g} s, no agent)")
     med = statistics.median(swarm["total"])
     verdict = "met" if med <= IDLE_CPU_LIMIT_PCT else "MISSED"
     print(f"target: median <= {IDLE_CPU_LIMIT_PCT:.0f} % of a core: {verdict}")

@@ -4,7 +4,7 @@ It does what an idle agent does on Zenoh and nothing else: holds a liveliness to
 the mission's tokens, and puts one State-sized sample every idle State period. A mesh of these
 shows what Zenoh itself (mostly the per-link keep-alives) costs at a given swarm size.
 
-``python -m bench.zenoh_node --key K --listen E [--connect E ...]``
+``python -m bench.zenoh_node --key K --listen E [--connect E ...] [--lease S]``
 """
 
 from __future__ import annotations
@@ -30,12 +30,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--key", required=True, help="this node's key chunk (a UAV id)")
     ap.add_argument("--listen", required=True)
     ap.add_argument("--connect", action="append", default=[])
+    ap.add_argument("--lease", type=float, default=1.0, help="Zenoh lease [s] (agent.lease_s)")
     a = ap.parse_args(argv)
     import zenoh  # after argparse: --help needs no Zenoh
 
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))  # close the session (FINDINGS.md)
 
-    conf = BusConfig(listen=(a.listen,), connect=tuple(a.connect)).to_zenoh()
+    conf = BusConfig(listen=(a.listen,), connect=tuple(a.connect), lease_s=a.lease).to_zenoh()
     with zenoh.open(conf) as session:
         token = session.liveliness().declare_token(f"bench/alive/{a.key}")
         watch = session.liveliness().declare_subscriber("bench/alive/*", lambda _s: None,
