@@ -30,6 +30,8 @@ planner: {particles: 50, iterations: 200, waypoints: 6, variant: know-pso, polis
 agent:
   min_fleet: 16          # launch with this many once launch_wait_s has passed
   launch_wait_s: 90.0        # [s]
+  lease_s: 2.0               # a silent peer is lost after this long [s]; 2 s, not 1 s, at 20
+                             # UAVs: each peer keeps 19 links with 4 keep-alives per lease
   on_shutdown: continue      # continue | hold | rtl
 
 fleet:                       # 20 UAVs on a 40 m grid; ids and starts [east, north] [m]
