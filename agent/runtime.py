@@ -180,6 +180,10 @@ _AT_ONCE = (keys.Topic.EPOCH, keys.Topic.ALLOC, keys.Topic.PLAN)
 _IDLE_DRAIN_S = 0.5
 """States are drained this often while idle: the peers' idle States change nothing but their
 sequence numbers, and joins and losses drain at once [s, wall]."""
+_HOVER_STATE_AGE_S = 3.0
+"""A lower peer's State this old still holds it where it hovers (``_hovering_off_plan``): a
+busy agent's loop stalls 1.3-1.8 s when an epoch starts (20 UAVs at x1), and a hovering UAV
+whose last State was 1 s old was left out, and flown through at 1.0 m [s, protocol clock]."""
 _ANSWER_S = 2.0
 """How long after a join or loss States are drained at the fast rate [s, wall]."""
 _STATE_RING = 1024
@@ -305,6 +309,8 @@ class Agent:
         self._states: Mailbox | None = None
         """Peers' States waiting to be drained (``_receive_states``)."""
         self._answers_until_s = 0.0
+        self._discarded = False
+        """The latest plan was discarded before its commit (``_plan_once``): replan first."""
         """Until then States are drained at the fast rate (answers to a token) [s, monotonic]."""
         self._plan_task: asyncio.Task[None] | None = None
         self._joined_s: dict[str, float] = {}
@@ -732,6 +738,7 @@ class Agent:
         if self._plan_task is not None:
             self._plan_task.cancel()
         self._force_replan = False
+        self._discarded = False
         self._plan_task = asyncio.get_running_loop().create_task(
             self._plan_round(adopt.round, decision), name=f"plan-e{ann.epoch}")
 
@@ -863,7 +870,7 @@ class Agent:
         for uav in uavs:
             peer, commit = self.peers.get(uav), self.last_commit.get(uav)
             speed_m_s = math.hypot(*peer.state.velocity_enu[:2]) if peer is not None else 0.0
-            if peer is None or commit is None or now_s - peer.received_s > 1.0 \
+            if peer is None or commit is None or now_s - peer.received_s > _HOVER_STATE_AGE_S \
                     or not peer.state.vehicle_link_up or speed_m_s > HOVER_SPEED_M_S:
                 continue  # (moving: it flies; this runs for every State of a lower peer)
             expected = [float(x) for x in commit_trajectory(
@@ -907,7 +914,10 @@ class Agent:
                 all_in = len(rnd.constraints()) == rnd.rank
                 waited = self._proto_now() - adopted_s >= _COMMIT_WAIT_S
                 until_start_s = -self._plan_now() / self.clock.speedup
-                due = rnd.own is not None and uploaded_rev != rnd.own.revision
+                # After a discarded plan the own commit is older than what is known: the gate
+                # refuses it again (a UAV retried one refused upload 6 times while hovering).
+                due = (rnd.own is not None and uploaded_rev != rnd.own.revision
+                       and not self._discarded)
                 if due and (all_in or waited) and until_start_s <= 0.0:
                     assert rnd.own is not None
                     revision = rnd.own.revision
@@ -1077,6 +1087,7 @@ class Agent:
             log.info("%s: plan crossed by newer commits of %s: planning again", self.me, stale)
             self.events.emit("plan_discarded", epoch=rnd.epoch, uavs=stale)
             self._force_replan = True
+            self._discarded = True
             return
         self._commit(rnd, decision, plan, plan_time_s)
         assert rnd.own is not None
@@ -1090,6 +1101,7 @@ class Agent:
                 plan_time_s: float) -> None:
         wps = tuple((float(p[0]), float(p[1]), float(p[2])) for p in traj.waypoints)
         commit = rnd.commit(decision.allocation[self.me], wps, traj.speed_m_s, traj.depart_s)
+        self._discarded = False
         self._own = (traj, rnd.epoch)
         self.last_commit[self.me] = commit
         self._publish(keys.Topic.PLAN, commit)
