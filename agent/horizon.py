@@ -38,6 +38,7 @@ __all__ = [
     "align_shift",
     "close_at_departure",
     "commits_conflict",
+    "escape_deadline",
     "escape_obstacles",
     "horizon_mission_s",
     "hovering_off_plan",
@@ -236,6 +237,20 @@ def escape_obstacles(
     """
     ids = set(too_close)
     return [clip_from(o, open_s) if o.uav_id in ids else o for o in obstacles]
+
+
+def escape_deadline(
+    kept: Mapping[str, float], too_close: Iterable[str], depart_s: float, fresh_s: float
+) -> float:
+    """When an escape from ``too_close`` must have opened d_s (its ``open_s``): the deadline an
+    earlier escape from any of them set in this epoch while it is still ahead of the
+    departure, else the fresh one (``fresh_s``, a window after the departure).
+
+    Each replan used to start a fresh window, so the deadline only moved away: uav17, replanning
+    every second, escaped uav16 for 10 s at 4-10 m beside it (3.80 m, 20 UAVs at x1).
+    """
+    ahead = [kept[u] for u in too_close if u in kept and depart_s < kept[u] < fresh_s]
+    return min(ahead, default=fresh_s)
 
 
 def commits_conflict(own: PlanCommit, other: PlanCommit, safe_distance_m: float) -> bool:

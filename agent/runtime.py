@@ -40,8 +40,9 @@ at departure is left out (event ``horizon_relaxed``), and when the whole set mak
 infeasible the plan is made without it (as before the horizon, same event), so the swarm never
 freezes. A UAV already within d_s of a higher-priority plan or a non-member at departure (no
 legal plan exists; its old one keeps converging) makes an escape plan instead: d_s from them
-only from ``_ESCAPE_SEPARATIONS`` d_s of flight on, and away from where they will be then (event
-``escape``; the gate checks the same). Commits on the plan clock of an epoch this agent never
+only from ``_ESCAPE_SEPARATIONS`` d_s of flight on (or by the deadline an earlier escape from
+them set in this epoch, while that is ahead and feasible: replans do not postpone it), and away
+from where they will be then (event ``escape``; the gate checks the same). Commits on the plan clock of an epoch this agent never
 adopted (it was frozen or cut off then) are placed in time from the member's latest State, and
 so are the lower-priority flights of peers seen moving (a vehicle lagging its schedule flies the
 same path later).
@@ -110,6 +111,7 @@ from agent.horizon import (
     align_shift,
     close_at_departure,
     commits_conflict,
+    escape_deadline,
     escape_obstacles,
     horizon_mission_s,
     hovering_off_plan,
@@ -281,6 +283,8 @@ class Agent:
         self._hover_replans_s: dict[str, float] = {}
         """When a lower UAV hovering off its plan last made this one replan [protocol s]."""
         self._escape: tuple[int, int, tuple[str, ...], float] | None = None
+        self._escape_deadlines: dict[str, float] = {}
+        """Per escaped UAV, when this epoch's escape from it must have opened d_s [plan s]."""
         """(epoch, revision, uavs, open_s) of an escape plan (see ``escape_obstacles``)."""
         self._settle_until_s = -math.inf
         self._plan_walls: collections.deque[float] = collections.deque(maxlen=_PLAN_TIMES_KEPT)
@@ -739,6 +743,7 @@ class Agent:
             self._plan_task.cancel()
         self._force_replan = False
         self._discarded = False
+        self._escape_deadlines = {}  # deadlines on the old epoch's plan clock
         self._plan_task = asyncio.get_running_loop().create_task(
             self._plan_round(adopt.round, decision), name=f"plan-e{ann.epoch}")
 
@@ -1054,14 +1059,23 @@ class Agent:
                 plan_own, scene, task, channel, others, self.mission.planner, seed)
         escape = sorted(set(close_at_departure(
             others, (*start, scene.cruise_altitude_m), depart_s, scene.safe_distance_m)))
-        open_s = depart_s + _ESCAPE_SEPARATIONS * scene.safe_distance_m / scene.speed_m_s
+        fresh_s = depart_s + _ESCAPE_SEPARATIONS * scene.safe_distance_m / scene.speed_m_s
+        open_s = fresh_s
         if result.trajectory is None and escape:
-            # Already inside d_s of a plan that will not move for this UAV: open the distance.
+            # Already inside d_s of a plan that will not move for this UAV: open the distance,
+            # by the deadline an earlier escape from them set if that is still ahead.
             log.warning("%s: within d_s of %s at departure: escape plan", self.me, escape)
-            self.events.emit("escape", epoch=rnd.epoch, uavs=escape, open_s=round(open_s, 3))
-            result = await asyncio.to_thread(
-                plan_own, scene, task, channel,
-                [*escape_obstacles(others, escape, open_s), *lower], self.mission.planner, seed)
+            for open_s in sorted({escape_deadline(self._escape_deadlines, escape, depart_s,
+                                                  fresh_s), fresh_s}):
+                self.events.emit("escape", epoch=rnd.epoch, uavs=escape,
+                                 open_s=round(open_s, 3), kept=open_s < fresh_s)
+                result = await asyncio.to_thread(
+                    plan_own, scene, task, channel,
+                    [*escape_obstacles(others, escape, open_s), *lower], self.mission.planner,
+                    seed)
+                if result.trajectory is not None:
+                    self._escape_deadlines.update(dict.fromkeys(escape, open_s))
+                    break
         else:
             escape = []
         plan_time_s = time.perf_counter() - t0

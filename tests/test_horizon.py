@@ -13,6 +13,7 @@ from agent.horizon import (
     align_shift,
     close_at_departure,
     commits_conflict,
+    escape_deadline,
     escape_obstacles,
     horizon_mission_s,
     hovering_off_plan,
@@ -208,3 +209,14 @@ def test_a_uav_hovering_away_from_its_commit_is_held_where_it_is() -> None:
         is None
     assert hovering_off_plan("uav10", [330.0, 20.0, 30.0], [80.0, 20.0, 30.0], 6.0, 15.0, 40.0) \
         is None
+
+
+def test_an_escape_keeps_the_deadline_an_earlier_escape_set() -> None:
+    """Replanning must not postpone the escape: uav17 escaped uav16 every second with a fresh
+    4 s window and flew 4-10 m beside it for 10 s."""
+    kept = {"uav16": 20.6}
+    assert escape_deadline(kept, ["uav16"], 17.5, 21.5) == 20.6  # still ahead: kept
+    assert escape_deadline(kept, ["uav9", "uav16"], 17.5, 21.5) == 20.6
+    assert escape_deadline(kept, ["uav9"], 17.5, 21.5) == 21.5  # another peer: fresh
+    assert escape_deadline(kept, ["uav16"], 20.6, 24.6) == 24.6  # passed at departure: fresh
+    assert escape_deadline({}, ["uav16"], 17.5, 21.5) == 21.5
