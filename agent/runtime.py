@@ -42,10 +42,10 @@ freezes. A UAV already within d_s of a higher-priority plan or a non-member at d
 legal plan exists; its old one keeps converging) makes an escape plan instead: d_s from them
 only from ``_ESCAPE_SEPARATIONS`` d_s of flight on (or by the deadline an earlier escape from
 them set in this epoch, while that is ahead and feasible: replans do not postpone it), and away
-from where they will be then (event ``escape``; the gate checks the same). Commits on the plan clock of an epoch this agent never
-adopted (it was frozen or cut off then) are placed in time from the member's latest State, and
-so are the lower-priority flights of peers seen moving (a vehicle lagging its schedule flies the
-same path later).
+from where they will be then (event ``escape``; the gate checks the same). Commits on the plan
+clock of an epoch this agent never adopted (it was frozen or cut off then) are placed in time
+from the member's latest State, and so are the lower-priority flights of peers seen moving (a
+vehicle lagging its schedule flies the same path later).
 
 Termination with the horizon. What makes an agent replan is unchanged: a conflicting commit of a
 *higher*-priority member of the epoch (or its own deviation); lower-priority commits never
