@@ -283,9 +283,9 @@ class Agent:
         self._hover_replans_s: dict[str, float] = {}
         """When a lower UAV hovering off its plan last made this one replan [protocol s]."""
         self._escape: tuple[int, int, tuple[str, ...], float] | None = None
+        """(epoch, revision, uavs, open_s) of an escape plan (see ``escape_obstacles``)."""
         self._escape_deadlines: dict[str, float] = {}
         """Per escaped UAV, when this epoch's escape from it must have opened d_s [plan s]."""
-        """(epoch, revision, uavs, open_s) of an escape plan (see ``escape_obstacles``)."""
         self._settle_until_s = -math.inf
         self._plan_walls: collections.deque[float] = collections.deque(maxlen=_PLAN_TIMES_KEPT)
         """Wall time of the latest own plans [s] (how far ahead the next one must start)."""
@@ -313,9 +313,9 @@ class Agent:
         self._states: Mailbox | None = None
         """Peers' States waiting to be drained (``_receive_states``)."""
         self._answers_until_s = 0.0
+        """Until then States are drained at the fast rate (answers to a token) [s, monotonic]."""
         self._discarded = False
         """The latest plan was discarded before its commit (``_plan_once``): replan first."""
-        """Until then States are drained at the fast rate (answers to a token) [s, monotonic]."""
         self._plan_task: asyncio.Task[None] | None = None
         self._joined_s: dict[str, float] = {}
         self._excluded_s: float | None = None
