@@ -314,6 +314,8 @@ class Agent:
         """Peers' States waiting to be drained (``_receive_states``)."""
         self._answers_until_s = 0.0
         """Until then States are drained at the fast rate (answers to a token) [s, monotonic]."""
+        self._drain_wake = asyncio.Event()
+        """Ends the drain loop's wait (a membership event: answers are coming)."""
         self._discarded = False
         """The latest plan was discarded before its commit (``_plan_once``): replan first."""
         self._plan_task: asyncio.Task[None] | None = None
@@ -431,6 +433,7 @@ class Agent:
     def _on_membership(self, event: MembershipEvent) -> None:
         self._drain_states()  # what the peer said before it came or went comes first
         self._answers_until_s = time.monotonic() + _ANSWER_S
+        self._drain_wake.set()  # the fast rate from now, not after the idle period under way
         kind = {"join": "member_joined", "loss": "member_lost", "duplicate": "duplicate_id"}
         self.events.emit(kind[event.kind], uav=event.uav)
         if event.kind == "duplicate":
@@ -563,7 +566,10 @@ class Agent:
             while True:
                 self._drain_states()
                 slow = self._state_idle() and time.monotonic() >= self._answers_until_s
-                await asyncio.sleep(_IDLE_DRAIN_S if slow else _TICK_S)
+                self._drain_wake.clear()
+                with contextlib.suppress(TimeoutError):
+                    async with asyncio.timeout(_IDLE_DRAIN_S if slow else _TICK_S):
+                        await self._drain_wake.wait()
         finally:
             self._states.close()
             self._states = None
