@@ -23,12 +23,13 @@ import statistics
 import sys
 import tempfile
 import time
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from agent.sim_procs import PortPool, Supervisor
+from agent.sim_procs import ManagedProcess, PortPool, Supervisor
 from bench.procstat import summary, thread_cpu
 from bench.watch import ROOT, load_average
 
@@ -51,6 +52,30 @@ def idle_mission(base: dict[str, Any], agents: int) -> dict[str, Any]:
     return m
 
 
+def _mesh(endpoints: Sequence[str], i: int) -> list[str]:
+    """Node ``i`` of a full mesh, as ``sim`` builds it: listen on its endpoint, connect to all
+    the others."""
+    argv = ["--listen", endpoints[i]]
+    for j, endpoint in enumerate(endpoints):
+        if j != i:
+            argv += ["--connect", endpoint]
+    return argv
+
+
+def _window(procs: Mapping[str, ManagedProcess], warmup_s: float, window_s: float, work: Path
+            ) -> tuple[float, dict[str, dict[str, float]], dict[str, dict[str, float]]]:
+    """After ``warmup_s``, each process's CPU per thread group at the start and the end of a
+    ``window_s`` window: (measured seconds, before, after)."""
+    time.sleep(warmup_s)
+    t0, before = time.monotonic(), {k: thread_cpu(p.pid) for k, p in procs.items()}
+    time.sleep(window_s)
+    t1, after = time.monotonic(), {k: thread_cpu(p.pid) for k, p in procs.items()}
+    dead = [k for k, p in procs.items() if not p.running()]
+    if dead:
+        raise SystemExit(f"{dead} ended during the window: see {work}")
+    return t1 - t0, before, after
+
+
 def measure(agents: int, warmup_s: float, window_s: float) -> dict[str, list[float]]:
     """Per-agent CPU [% of a core] over the window, by thread group and in total."""
     with tempfile.TemporaryDirectory(prefix="bench-idle-") as tmp:
@@ -61,31 +86,23 @@ def measure(agents: int, warmup_s: float, window_s: float) -> dict[str, list[flo
         ids = [str(u["id"]) for u in base["fleet"][:agents]]
         ports = PortPool()
         udp = {u: ports.udp() for u in ids}
-        tcp = {u: ports.tcp() for u in ids}
+        endpoints = [f"tcp/127.0.0.1:{ports.tcp()}" for _ in ids]
         with Supervisor(work) as sup:
             for sysid, u in enumerate(ids, start=1):
                 sup.start(f"vehicle {u}", [sys.executable, "-m", "sitl.vehicle", "--port",
                                            str(udp[u]), "--sysid", str(sysid), "--home", HOME,
                                            "--uav", u], f"vehicle-{u}.log")
-            procs = {}
-            for u in ids:
-                argv = [sys.executable, "-m", "agent", "run", "--mission", str(mission),
-                        "--id", u, "--vehicle", f"udpin://127.0.0.1:{udp[u]}",
-                        "--listen", f"tcp/127.0.0.1:{tcp[u]}"]
-                for p in ids:
-                    if p != u:
-                        argv += ["--connect", f"tcp/127.0.0.1:{tcp[p]}"]
-                procs[u] = sup.start(f"agent {u}", argv, f"agent-{u}.log")
-            time.sleep(warmup_s)
-            t0, before = time.monotonic(), {u: thread_cpu(p.pid) for u, p in procs.items()}
-            time.sleep(window_s)
-            t1, after = time.monotonic(), {u: thread_cpu(p.pid) for u, p in procs.items()}
-            dead = [u for u, p in procs.items() if not p.running()]
-            if dead:
-                raise SystemExit(f"agents {dead} ended during the window: see {work}")
+            procs = {
+                u: sup.start(f"agent {u}",
+                             [sys.executable, "-m", "agent", "run", "--mission", str(mission),
+                              "--id", u, "--vehicle", f"udpin://127.0.0.1:{udp[u]}",
+                              *_mesh(endpoints, i)], f"agent-{u}.log")
+                for i, u in enumerate(ids)
+            }
+            span_s, before, after = _window(procs, warmup_s, window_s, work)
     out: dict[str, list[float]] = {g: [] for g in (*_GROUPS, "total")}
     for u in ids:
-        per = {g: 100 * (after[u].get(g, 0.0) - before[u].get(g, 0.0)) / (t1 - t0)
+        per = {g: 100 * (after[u].get(g, 0.0) - before[u].get(g, 0.0)) / span_s
                for g in _GROUPS}
         for g, v in per.items():
             out[g].append(v)
@@ -97,24 +114,18 @@ def measure_mesh(nodes: int, lease_s: float, warmup_s: float, window_s: float) -
     """CPU [% of a core] of each bare Zenoh peer (:mod:`bench.zenoh_node`) in a full mesh of
     ``nodes``, with the agents' Zenoh settings: what Zenoh costs before any agent work."""
     with tempfile.TemporaryDirectory(prefix="bench-mesh-") as tmp:
+        work = Path(tmp)
         ports = PortPool()
-        tcp = [ports.tcp() for _ in range(nodes)]
-        with Supervisor(Path(tmp)) as sup:
-            procs = []
-            for i in range(nodes):
-                argv = [sys.executable, "-m", "bench.zenoh_node", "--key", f"n{i}",
-                        "--listen", f"tcp/127.0.0.1:{tcp[i]}", "--lease", str(lease_s)]
-                for j in range(nodes):
-                    if j != i:
-                        argv += ["--connect", f"tcp/127.0.0.1:{tcp[j]}"]
-                procs.append(sup.start(f"node {i}", argv, f"node-{i}.log"))
-            time.sleep(warmup_s)
-            t0, before = time.monotonic(), [sum(thread_cpu(p.pid).values()) for p in procs]
-            time.sleep(window_s)
-            t1, after = time.monotonic(), [sum(thread_cpu(p.pid).values()) for p in procs]
-            if not all(p.running() for p in procs):
-                raise SystemExit(f"a Zenoh node ended during the window: see {tmp}")
-    return [100 * (b - a) / (t1 - t0) for a, b in zip(before, after, strict=True)]
+        endpoints = [f"tcp/127.0.0.1:{ports.tcp()}" for _ in range(nodes)]
+        with Supervisor(work) as sup:
+            procs = {
+                f"n{i}": sup.start(f"node {i}",
+                                   [sys.executable, "-m", "bench.zenoh_node", "--key", f"n{i}",
+                                    "--lease", str(lease_s), *_mesh(endpoints, i)], f"node-{i}.log")
+                for i in range(nodes)
+            }
+            span_s, before, after = _window(procs, warmup_s, window_s, work)
+    return [100 * (sum(after[k].values()) - sum(before[k].values())) / span_s for k in procs]
 
 
 def main(argv: list[str] | None = None) -> int:
