@@ -172,7 +172,7 @@ wakes the wait at once, and so does the end of ``launch_wait_s`` [s, wall]."""
 _IDLE_STATE_PERIOD_S = 2.0
 """State period while idle (waiting, holding, arrived): nothing in it moves but the sequence
 number; a change of status, epoch or vehicle link goes out at once, and liveliness does not
-depend on it. Every State costs each of 19 peers a Zenoh delivery and a wake of its loop
+depend on it. Every State costs each of 19 peers a Zenoh delivery and a decode
 (``python -m bench.idle``, see the README). With 5 s two 20-UAV runs at x1 fell apart
 (vehicle links and Zenoh peers lost, load 66-96); the cause is not proven (the announcer
 extrapolated idle States up to 5 s old, fixed in ``_snapshot``), so 2 s again [s, wall]."""
@@ -754,16 +754,18 @@ class Agent:
             self._plan_round(adopt.round, decision), name=f"plan-e{ann.epoch}")
 
     def _conflicts(self, own: PlanCommit, other: PlanCommit) -> bool:
-        """A higher-priority commit that eats half the planning margin forces a replan.
+        """A higher-priority commit that eats half the planning margin forces a replan."""
+        return commits_conflict(own, other, self._replan_distance_m())
+
+    def _replan_distance_m(self) -> float:
+        """Closer than this to the own plan makes it replan: d_s + half the planning margin.
 
         Plans keep d_s plus ``separation_margin_m``, which the vehicles' tracking error on
         the way (accelerating from a hover, cutting corners) uses up. Judged at d_s only, a
         higher plan that came to 21.5 m of this one's was left alone, and the two flew 18.5 m
         apart at speedup 1; half the margin keeps the replan rule (one per higher commit).
         """
-        p = self.mission.planner
-        return commits_conflict(own, other,
-                                self.mission.scene.safe_distance_m + 0.5 * p.separation_margin_m)
+        return self.mission.scene.safe_distance_m + 0.5 * self.mission.planner.separation_margin_m
 
     # ------------------------------------------------------------------ planning
 
@@ -803,8 +805,7 @@ class Agent:
             return False
         from_s = max(self._plan_now(), own.depart_s)
         d_m, _ = min_separation(clip_from(own, from_s), held[0])
-        p = self.mission.planner
-        if d_m >= self.mission.scene.safe_distance_m + 0.5 * p.separation_margin_m:
+        if d_m >= self._replan_distance_m():
             return False
         self._hover_replans_s[uav] = now_s
         return True
