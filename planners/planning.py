@@ -15,7 +15,8 @@ Hard guarantee: a returned trajectory has passed :func:`planners.safety.check_tr
 exact check (gate crossed, no threat entered, inside the geofence and the altitude band, at least
 d_s from every given trajectory at every instant). Otherwise the result is infeasible and names
 each violated constraint of the best attempt. Conflicts are resolved in space only (waypoints
-deviate); departure times are never shifted. The cost plans for radius + ``threat_margin_m`` and
+deviate), except that a UAV hovering at its start may wait there for peers to pass
+(``max_wait_s``). The cost plans for radius + ``threat_margin_m`` and
 ``d_s + separation_margin_m`` so that the exact check passes with room to spare.
 
 Pipeline of one search: particles initialised through random points of the allocated gate ->
@@ -53,10 +54,12 @@ from planners.safety import Violation, check_trajectory
 from planners.scene import Channel, Scene, Trajectory, UavTask
 
 __all__ = [
+    "WAIT_PREFERENCE_S",
     "Optimiser",
     "PlanResult",
     "Violation",
     "build_cost",
+    "clear_wait",
     "initial_swarm",
     "know_pso",
     "merge_short_legs",
@@ -211,16 +214,27 @@ def _near_peers(model: CostModel, x: FloatArray, reach_m: float) -> CostModel:
 
 
 def _search(model: CostModel, task: UavTask, channel: Channel | None, scene: Scene,
-            params: PlannerParams, rng: np.random.Generator, optimiser: Optimiser) -> FloatArray:
-    """Swarm search, then redistribute -> polish -> snap; the best by the full cost."""
+            params: PlannerParams, rng: np.random.Generator, optimiser: Optimiser,
+            hints: Sequence[FloatArray] = ()) -> FloatArray:
+    """Swarm search, then redistribute -> polish -> snap; the best by the full cost.
+
+    ``hints`` (decision rows, e.g. the path planned without peers) replace the first particles
+    and are candidates at the end: a swarm started elsewhere missed a peer-free shortest path
+    that was legal (1505 m flown against 1356 m, 20 UAVs).
+    """
     k = params.waypoints
     bounds = _bounds(scene, task, channel, k)
     x0 = initial_swarm(task, channel, params, rng)
+    for i, h in enumerate(hints[: len(x0)]):
+        x0[i] = h
     coarse = replace(model, exact_separation=False)
     best = np.asarray(optimiser(coarse, x0, bounds, params, rng), dtype=np.float64)
     if not params.polish:
+        if hints:
+            rows = np.array([best, *hints])
+            return np.asarray(rows[int(np.argmin(model(rows)))])
         return best
-    cands = [best]
+    cands = [best, *hints]
     local = _near_peers(model, best, params.polish_reach_m)
     x = redistribute(model.paths(best[None])[0]).ravel()
     x = polish(local.smooth, x, iterations=params.polish_iterations)
@@ -279,6 +293,7 @@ def plan_own(
     seed: int,
     *,
     optimiser: Optimiser = know_pso,
+    max_wait_s: float = 0.0,
 ) -> PlanResult:
     """Plan ``task``'s UAV through ``channel`` against the committed ``others``.
 
@@ -288,31 +303,105 @@ def plan_own(
     against the peers relevant to the nominal path, later ones against all peers, with fresh
     random streams and wider margins. The first trajectory that passes the exact check is
     returned; else an infeasible result with the best attempt's violations.
+
+    ``max_wait_s`` > 0 lets a UAV that hovers at its start wait there (a later ``depart_s``)
+    instead of detouring round peers that pass first (:func:`clear_wait`): of the plan without
+    a wait and the plan after the shortest wait that clears its peer-free path, the one that
+    arrives first (the waiting one unless the other is ``WAIT_PREFERENCE_S`` earlier).
+    Without it, 20 UAVs leaving a grid at once into two channels looped up to 300 m to fall
+    in line.
     """
     t0 = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    wait_s = 0.0
+    hints: tuple[FloatArray, ...] = ()
+    if max_wait_s > 0.0 and any(o.uav_id != task.uav_id for o in others):
+        free = _plan_fixed(scene, task, channel, (), params, np.random.default_rng([seed, 1]),
+                           optimiser)
+        if free[0] is not None:
+            hints = (free[2],)
+            wait_s = clear_wait(free[0], others, scene.safe_distance_m
+                                + params.separation_margin_m, max_wait_s)
+    now = _plan_fixed(scene, task, channel, others, params, rng, optimiser, hints)
+    if wait_s > 0.0:
+        later = _plan_fixed(scene, replace(task, depart_s=task.depart_s + wait_s), channel,
+                            others, params, np.random.default_rng([seed, 2]), optimiser, hints)
+        if later[0] is not None and (
+                now[0] is None or _arrival_s(later[0]) <= _arrival_s(now[0]) + WAIT_PREFERENCE_S):
+            now = later
+    return PlanResult(task.uav_id, now[0], now[1], time.perf_counter() - t0)
+
+
+WAIT_PREFERENCE_S = 5.0
+"""A plan that waits at its start is taken over one without a wait that arrives up to this
+much earlier [s]: the wait hovers where the UAV is already safe, while a detour that loses the
+same time crosses the lanes of the swarm (20 UAVs: 1601 m round against 18 s waited, the same
+arrival)."""
+
+
+def _arrival_s(traj: Trajectory) -> float:
+    return float(traj.times()[-1])
+
+
+def clear_wait(free: Trajectory, others: Sequence[Trajectory], clearance_m: float,
+               max_wait_s: float, step_s: float = 1.0) -> float:
+    """The shortest wait at the start (a multiple of ``step_s`` up to ``max_wait_s``) that
+    brings ``free`` (a path planned without peers) the least short of ``clearance_m`` from
+    ``others``, waiting included; 0 when no wait does better than none.
+
+    The shortfall is summed over the peers, as in the planner's cost: a peer parked beside the
+    path's end is as near after any wait, and only the peers whose passage a wait avoids make
+    one worth it.
+    """
+    peers = [o for o in others if o.uav_id != free.uav_id]
+    if not peers:
+        return 0.0
+    waits = np.arange(0.0, max_wait_s + 1e-9, step_s)
+    stacked = stack_timed([(o.waypoints, o.times()) for o in peers],
+                          until_s=[o.until_s for o in peers])
+    paths = np.broadcast_to(free.waypoints, (len(waits), *free.waypoints.shape))
+    times = free.times()[None, :] + waits[:, None]
+    short = np.maximum(clearance_m - min_distance_timed_batch(paths, times, stacked), 0.0)
+    total = short.sum(axis=1)
+    best = int(np.argmax(total <= total.min() + 1e-6))  # the first (shortest) best wait
+    return float(waits[best]) if total[best] < total[0] - 1e-6 else 0.0
+
+
+def _plan_fixed(
+    scene: Scene,
+    task: UavTask,
+    channel: Channel | None,
+    others: Sequence[Trajectory],
+    params: PlannerParams,
+    rng: np.random.Generator,
+    optimiser: Optimiser,
+    hints: Sequence[FloatArray] = (),
+) -> tuple[Trajectory | None, tuple[Violation, ...], FloatArray]:
+    """The searches of :func:`plan_own` at ``task.depart_s``: a checked trajectory, or None
+    and the best attempt's violations; and the last search's decision row."""
     unavoidable = _unavoidable(scene, task, others)
     if unavoidable:
-        return PlanResult(task.uav_id, None, unavoidable, time.perf_counter() - t0)
-    rng = np.random.default_rng(seed)
+        return None, unavoidable, np.zeros(0)
     best: tuple[Violation, ...] | None = None
+    x = np.zeros(0)
     for attempt in range(params.attempts):
         widen = 1.0 + 2.0 * attempt
         tries = replace(params, threat_margin_m=params.threat_margin_m * widen,
                         separation_margin_m=params.separation_margin_m * widen)
         model = build_cost(scene, task, channel, others, tries,
                            relevance_m=params.relevance_m if attempt == 0 else None)
-        x = _search(model, task, channel, scene, params, rng, optimiser)
+        x = _search(model, task, channel, scene, params, rng, optimiser, hints)
         traj = _trajectory(task, scene, x)
         lean = merge_short_legs(traj, params.min_leg_m, params.min_final_leg_m)
         if lean is not traj and not check_trajectory(scene, lean, channel, others):
-            return PlanResult(task.uav_id, lean, (), time.perf_counter() - t0)
+            return lean, (), x
         violations = check_trajectory(scene, traj, channel, others)
         if not violations:
-            return PlanResult(task.uav_id, traj, (), time.perf_counter() - t0)
+            return traj, (), x
         if best is None or len(violations) < len(best):
             best = violations
     assert best is not None
-    return PlanResult(task.uav_id, None, best, time.perf_counter() - t0)
+    return None, best, x
 
 
 def _unavoidable(
@@ -380,7 +469,8 @@ def plan_fleet(
     for uid in priority_order(by_id):
         task = by_id[uid]
         channel = scene.channel(allocation[uid]) if uid in allocation else None
-        res = plan_own(scene, task, channel, committed, params, uav_seed(seed, uid))
+        res = plan_own(scene, task, channel, committed, params, uav_seed(seed, uid),
+                       max_wait_s=params.max_wait_s)
         results[uid] = res
         committed.append(res.trajectory if res.trajectory is not None else _parked(task, scene))
     return results

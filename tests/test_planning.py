@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from planners.params import PlannerParams
-from planners.planning import build_cost, plan_fleet, plan_own
+from planners.planning import WAIT_PREFERENCE_S, build_cost, clear_wait, plan_fleet, plan_own
 from planners.safety import check_trajectory, min_separation
 from planners.scene import Channel, Geofence, Scene, Threat, Trajectory, UavTask
 from planners.shortest import shortest_around_circle
@@ -194,3 +194,56 @@ def test_waypoints_bunched_before_the_target_are_merged_when_still_legal() -> No
     last_leg_m = float(np.hypot(*(res.trajectory.waypoints[-1, :2]
                                   - res.trajectory.waypoints[-2, :2])))
     assert last_leg_m >= FAST.min_final_leg_m
+
+
+def _two_rows() -> tuple[list[UavTask], dict[str, str]]:
+    """Three UAVs abreast in front, two behind them, all through the top channel: the back
+    row's paths merge into the front row's lane at the threat's tangent."""
+    starts = [(80.0, 60.0), (40.0, 60.0), (0.0, 60.0), (80.0, 20.0), (40.0, 20.0)]
+    targets = [(1445.0, 40.0), (1400.0, 40.0), (1355.0, 40.0), (1422.0, 0.0), (1377.0, 0.0)]
+    tasks = [UavTask(f"uav{i + 1}", s, t) for i, (s, t) in enumerate(zip(starts, targets,
+                                                                         strict=True))]
+    return tasks, {t.uav_id: "top" for t in tasks}
+
+
+def test_a_hovering_uav_waits_for_the_lane_instead_of_detouring() -> None:
+    scene = paper_scene()
+    tasks, alloc = _two_rows()
+    runs = {w: plan_fleet(scene, tasks, alloc, dataclasses.replace(PlannerParams(), max_wait_s=w),
+                          seed=0) for w in (0.0, 30.0)}
+    for res in runs.values():
+        trajs = [r.trajectory for r in res.values()]
+        assert all(t is not None for t in trajs)
+        for i, a in enumerate(trajs):
+            for b in trajs[i + 1:]:
+                assert a is not None and b is not None
+                assert min_separation(a, b)[0] >= scene.safe_distance_m
+    no_wait, wait = runs[0.0], runs[30.0]
+    assert all(r.trajectory is not None and r.trajectory.depart_s == 0.0
+               for r in no_wait.values())
+    front = max(r.trajectory.length_m for u, r in wait.items()
+                if u in ("uav1", "uav2", "uav3") and r.trajectory is not None)
+    for uav in ("uav4", "uav5"):
+        waited, detoured = wait[uav].trajectory, no_wait[uav].trajectory
+        assert waited is not None and detoured is not None
+        assert waited.depart_s > 0.0  # it hovered while the front row went by
+        assert waited.length_m <= 1.01 * front < detoured.length_m
+        # and it arrives no more than WAIT_PREFERENCE_S later than by the detour
+        assert waited.times()[-1] <= detoured.times()[-1] + WAIT_PREFERENCE_S
+
+
+def test_clear_wait_is_the_first_wait_that_clears_a_passing_peer() -> None:
+    free = Trajectory("uav1", np.array([[0.0, 0.0, 30.0], [500.0, 0.0, 30.0]]), 10.0)
+    # A peer crossing the path at (200, 0) at t = 20 s, when uav1 would be there too.
+    crossing = Trajectory("uav2", np.array([[200.0, -200.0, 30.0], [200.0, 200.0, 30.0]]),
+                          10.0)
+    wait_s = clear_wait(free, [crossing], 21.0, 30.0)
+    assert wait_s > 0.0
+    later = Trajectory("uav1", free.waypoints, 10.0, depart_s=wait_s)
+    assert min_separation(later, crossing)[0] >= 21.0
+    sooner = Trajectory("uav1", free.waypoints, 10.0, depart_s=wait_s - 1.0)
+    assert min_separation(sooner, crossing)[0] < 21.0
+    # A peer parked beside the path's end is as near after any wait: no wait.
+    parked = Trajectory("uav3", np.array([[500.0, 15.0, 30.0]] * 2), 10.0)
+    assert clear_wait(free, [parked], 21.0, 30.0) == 0.0
+    assert clear_wait(free, [], 21.0, 30.0) == 0.0
