@@ -154,8 +154,8 @@ def reaction_obstacles(
 
     A flight that ends by ``until_s`` holds at its target from then on, and stays an obstacle
     for all time: a UAV parked at its slot has nowhere to react to, and a higher-priority final
-    approach that counted on it moving flew 11.4 m past it (d_s 20 m). Slots are 1.5 d_s apart
-    (``planners.fleet.SLOT_SPACING_FACTOR``), so every slot keeps an approach clear of them.
+    approach that counted on it moving flew 11.4 m past it (d_s 20 m). Slots are at least 1.5 d_s
+    apart (``planners.fleet.SLOT_SPACING_FACTOR``), so every slot keeps an approach clear of them.
 
     Args:
         flights: (commit, shift onto the current plan clock [s]) pairs.

@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agent.mission_schema import ChannelSpec, MissionSpec, ThreatSpec
-from planners.fleet import SLOT_SPACING_FACTOR
+from planners.fleet import SLOT_SPACING_FACTOR, WIDE_SLOT_SPACING_FACTOR, target_slots
 from planners.scene import Point2
 
 __all__ = [
@@ -106,8 +106,17 @@ def target_spacing_m(spec: MissionSpec) -> float:
     """Distance between neighbouring target slots [m]: d_s with planners.fleet's margin.
 
     UAVs hold at their slots after arrival; at exactly d_s apart they would block each other's
-    approach (measured by helper alloc), hence ``SLOT_SPACING_FACTOR`` x d_s.
+    approach (measured by helper alloc), hence ``SLOT_SPACING_FACTOR`` x d_s, or
+    ``WIDE_SLOT_SPACING_FACTOR`` x d_s when the target area holds the fleet that far apart
+    (then a UAV can pass between two parked ones).
     """
+    wide = WIDE_SLOT_SPACING_FACTOR * spec.safe_distance_m
+    try:
+        if len(target_slots(spec.target_area.center, spec.target_area.radius_m, wide)) \
+                >= fleet_size(spec):
+            return wide
+    except ValueError:
+        pass  # too many slots even at the wide pitch: the narrow one is checked and reported
     return SLOT_SPACING_FACTOR * spec.safe_distance_m
 
 

@@ -14,7 +14,10 @@ from the mean gate midpoint to the slot centroid and ``v`` its left normal:
 2. Sort those slots by their ``v`` coordinate (then ``u``).
 3. Sort the channels by their gate midpoint's ``v`` coordinate (then name); within a channel,
    sort its UAVs by their start's ``v`` coordinate when starts are given (then priority order).
-4. Zip: the right-most UAV of the right-most channel gets the right-most slot, and so on.
+4. Zip: the right-most channel gets the right-most slots, and so on, one per UAV.
+5. Within a channel, its UAVs nearest its gate midpoint first (then priority order) take its
+   slots deepest first, along the direction from the gate midpoint to those slots: they arrive
+   in about that order, and none parks in the way of one still to come.
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ from planners.scene import Channel, Point2
 
 __all__ = [
     "SLOT_SPACING_FACTOR",
+    "WIDE_SLOT_SPACING_FACTOR",
     "allocation_digest",
     "assign_targets",
     "priority_order",
@@ -45,6 +49,12 @@ SLOT_SPACING_FACTOR = 1.5
 """Recommended slot pitch as a multiple of the safe distance d_s. At exactly d_s, UAVs holding
 at their slots leave no legal approach to the slots between them (measured with the paper
 scene: 4 UAVs, 2 of 3 seeds infeasible at 1.0 d_s, all feasible from 1.25 d_s)."""
+
+WIDE_SLOT_SPACING_FACTOR = 2.25
+"""Slot pitch used when the target area holds the fleet at it: a UAV then passes between two
+parked neighbours at more than d_s plus the planning margin (22.5 m at d_s 20 m). At 1.5 d_s a
+slot behind two parked ones is reachable only round them (20 UAVs planned offline: 19 of 20
+feasible, paths up to 1750 m; at 2.25 d_s all 20, up to 1601 m)."""
 
 _DIGITS = re.compile(r"(\d+)")
 _MAX_SLOTS = 100_000
@@ -177,8 +187,39 @@ def assign_targets(
         return (lateral(ch.midpoint), along(ch.midpoint), ch.name, start_v, rank[u])
 
     uav_sweep = sorted(ids, key=uav_key)
-    pairs = zip(uav_sweep, slot_order, strict=True)
-    return {u: (float(used[k][0]), float(used[k][1])) for u, k in pairs}
+    out: dict[str, Point2] = {}
+    i = 0
+    while i < len(uav_sweep):
+        j = i
+        while j < len(uav_sweep) and channels_of[uav_sweep[j]].name == \
+                channels_of[uav_sweep[i]].name:
+            j += 1
+        mid = channels_of[uav_sweep[i]].midpoint
+        group = _deepest_first(used[slot_order[i:j]], mid)
+
+        def to_go(u: str, mid: Point2 = mid) -> tuple[float, int]:
+            s = starts.get(u) if starts is not None else None
+            return (round(math.dist(s, mid), _ROUND_M) if s is not None else 0.0, rank[u])
+
+        for u, k in zip(sorted(uav_sweep[i:j], key=to_go), group, strict=True):
+            out[u] = (float(used[slot_order[i + k]][0]), float(used[slot_order[i + k]][1]))
+        i = j
+    return out
+
+
+def _deepest_first(slots: np.ndarray, gate_mid: Point2) -> list[int]:
+    """Indices of one channel's ``slots``, the deepest along its approach first.
+
+    A channel's UAVs arrive one after another, the one nearest the gate first (they leave
+    together); one that parks short of the others' slots is in their way (20 UAVs: 7 of 10
+    peer-free approaches came within 8-15 m of a parked peer). So the nearest gets the slot
+    farthest along the direction from the gate to the slots, and so on.
+    """
+    a = slots.mean(axis=0) - np.asarray(gate_mid, dtype=np.float64)
+    a = a / max(float(np.hypot(*a)), 1e-9)
+    n = np.array([-a[1], a[0]])
+    return sorted(range(len(slots)), key=lambda k: (-round(float(slots[k] @ a), _ROUND_M),
+                                                     round(float(slots[k] @ n), _ROUND_M), k))
 
 
 def _num(x: float) -> str:

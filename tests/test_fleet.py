@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+import random
 import subprocess
 import sys
 from pathlib import Path
@@ -97,20 +98,36 @@ def test_assign_targets_injective_and_deterministic(tops: list[bool], extra: int
     assert set(first.values()) <= set(slots)
 
 
-def test_assign_targets_keeps_channel_sides() -> None:
+def test_assign_targets_keeps_channel_sides_and_fills_deepest_first() -> None:
     ids = _fleet(4)
     channels_of = {"uav1": TOP, "uav2": BOTTOM, "uav3": TOP, "uav4": BOTTOM}
     slots = [(1400.0, -60.0), (1400.0, -20.0), (1400.0, 20.0), (1400.0, 60.0)]
     starts = {"uav1": (0.0, -30.0), "uav2": (0.0, -10.0), "uav3": (0.0, 10.0), "uav4": (0.0, 30.0)}
     got = assign_targets(ids, channels_of, slots, starts=starts)
-    # Bottom channel takes the two southern slots, and within a channel the southern start
-    # takes the southern slot, so no two paths cross after the gates.
+    # Bottom channel takes the two southern slots. Within a channel, the UAV nearer its gate
+    # arrives first and takes the slot farther along the approach from the gate (for the top
+    # gate, coming from the north-west, the southern one), so it parks out of the way of the
+    # one that follows.
     assert got == {
-        "uav2": (1400.0, -60.0),
-        "uav4": (1400.0, -20.0),
-        "uav1": (1400.0, 20.0),
-        "uav3": (1400.0, 60.0),
+        "uav2": (1400.0, -20.0),
+        "uav4": (1400.0, -60.0),
+        "uav3": (1400.0, 20.0),
+        "uav1": (1400.0, 60.0),
     }
+
+
+@given(st.integers(2, 10), st.integers(0, 2**16))
+@settings(max_examples=30, deadline=None)
+def test_assign_targets_nearest_the_gate_parks_deepest(n: int, seed: int) -> None:
+    rng = random.Random(seed)
+    ids = _fleet(n)
+    starts = {u: (rng.uniform(-100.0, 100.0), rng.uniform(-100.0, 100.0)) for u in ids}
+    slots = target_slots((1400.0, 0.0), 200.0, 30.0)[:n]
+    got = assign_targets(ids, dict.fromkeys(ids, TOP), slots, starts=starts)
+    approach = np.subtract(np.mean(slots, axis=0), TOP.midpoint)
+    depth = {u: float(np.dot(got[u], approach)) for u in ids}
+    by_distance = sorted(ids, key=lambda u: (math.dist(starts[u], TOP.midpoint), u))
+    assert all(depth[a] >= depth[b] - 1e-6 for a, b in itertools.pairwise(by_distance))
 
 
 def test_assign_targets_too_few_slots() -> None:
