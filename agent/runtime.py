@@ -18,6 +18,11 @@ Lifecycle (status in its State messages):
    higher-priority member has committed, or after ``_COMMIT_WAIT_S`` - passes it through the
    safety gate and uploads it (in flight: the vehicle flies the new item 0 at once).
 
+Departure (:mod:`agent.departure`): in an epoch whose members all hover, a hovering agent plans
+only once its higher-priority prefix has settled (all committed, pairwise clear), may wait at
+its start for them to pass, leaves when its plan says, and meanwhile neither checks deviation
+nor lets its plan pass the lower members still hovering at their starts.
+
 Clocks: the protocol runs on this agent's own clock (``MissionClock`` without speedup); plans
 run on the *epoch's plan clock*, whose zero is ``start_in_s`` after this agent received the
 announcement, counted in mission seconds (``speedup`` times faster in ``sim``). No absolute time
@@ -91,6 +96,7 @@ from agent import keys
 from agent.bus import Bus, BusConfig, BusError, Mailbox, new_instance_id
 from agent.clock import MissionClock
 from agent.config import Mission
+from agent.departure import HOLD_MAX_S, is_departure_epoch, settled
 from agent.epoch import (
     Action,
     Adopt,
@@ -226,6 +232,9 @@ _RESUME_GAP_S = 1.0
 """A pause of the event loop longer than this means the process was stopped [s, wall]."""
 _RESUME_SETTLE_S = 1.0
 """After such a pause, own telemetry is not trusted for this long [s, wall]."""
+_HOLD_LATE_S = 0.5
+"""A plan released from the departure hold this much behind its schedule is made again from
+the hover [s, wall]: flown late, its first item would be ahead of the vehicle."""
 _PEER_STATES_WAIT_S = 1.0
 """Longest wait at the launch for a State from every live peer (is the swarm flying?) [s]."""
 
@@ -286,6 +295,9 @@ class Agent:
         """(epoch, revision, uavs, open_s) of an escape plan (see ``escape_obstacles``)."""
         self._escape_deadlines: dict[str, float] = {}
         """Per escaped UAV, when this epoch's escape from it must have opened d_s [plan s]."""
+        self._departure_epoch = False
+        """Whether the current epoch is a departure (agent.departure): every member hovered."""
+        self._holding = False
         self._settle_until_s = -math.inf
         self._plan_walls: collections.deque[float] = collections.deque(maxlen=_PLAN_TIMES_KEPT)
         """Wall time of the latest own plans [s] (how far ahead the next one must start)."""
@@ -735,6 +747,7 @@ class Agent:
             self.ghosts.pop(uav, None)  # a member again: its commits count from now on
         decision = decide(self.mission, ann)
         self.decision = decision
+        self._departure_epoch = is_departure_epoch(ann)
         self.digest = decision.digest
         self.events.emit("epoch", epoch=ann.epoch, members=list(ann.members),
                          announcer=ann.announcer)
@@ -749,6 +762,7 @@ class Agent:
             self._plan_task.cancel()
         self._force_replan = False
         self._discarded = False
+        self._holding = False
         self._escape_deadlines = {}  # deadlines on the old epoch's plan clock
         self._plan_task = asyncio.get_running_loop().create_task(
             self._plan_round(adopt.round, decision), name=f"plan-e{ann.epoch}")
@@ -870,7 +884,21 @@ class Agent:
         ]
         until_s = max(self._plan_now(), 0.0) + horizon_s
         return reaction_obstacles(flights, from_s, until_s) + self._hovering_off_plan(
-            rnd.members[rnd.rank + 1:])
+            rnd.members[rnd.rank + 1:]) + self._still_at_start(rnd, from_s)
+
+    def _still_at_start(self, rnd: PlanningRound, from_s: float) -> list[Trajectory]:
+        """In a departure epoch, the lower-priority members that have not planned yet, held at
+        their starts until the hold's deadline: they leave only after this UAV has committed
+        (:mod:`agent.departure`), so a plan that passes a start would pass them hovering."""
+        decision = self.decision
+        if not self._departure_epoch or decision is None or decision.epoch != rnd.epoch:
+            return []
+        commits = rnd.commits()
+        until_s = max(self._plan_now(), 0.0) + HOLD_MAX_S * self.clock.speedup
+        alt = self.mission.scene.cruise_altitude_m
+        return [Trajectory(uav, np.array([[*decision.positions[uav], alt]] * 2), speed_m_s=1.0,
+                           depart_s=from_s, until_s=until_s)
+                for uav in rnd.members[rnd.rank + 1:] if uav not in commits]
 
     def _hovering_off_plan(self, uavs: Sequence[str]) -> list[Trajectory]:
         """Those of ``uavs`` that hover away from their latest commit, held where they are
@@ -910,15 +938,22 @@ class Agent:
 
     async def _plan_round(self, rnd: PlanningRound, decision: RoundDecision) -> None:
         """Plan, replan on conflicting higher-priority commits, upload when the plan starts."""
-        adopted_s = self._proto_now()
+        adopted_s = held_from_s = self._proto_now()
         uploaded_rev: int | None = None
+        departed = not self._departure_epoch
         try:
             while True:
                 if await self._link_back():
                     # What was planned before the loss is not what the vehicle flew meanwhile
                     # (its last mission): plan afresh from where it really is now.
                     self._force_replan = True
-                if rnd.needs_plan or self._force_replan or rnd.own is None:
+                departing = self._departing(departed)
+                if departing and not self._holding:
+                    self._holding = True
+                    held_from_s = self._proto_now()
+                    self.events.emit("departure_hold", epoch=rnd.epoch)
+                ready = not departing or self._settled(rnd, with_own=False)
+                if (rnd.needs_plan or self._force_replan or rnd.own is None) and ready:
                     before = rnd.own.revision if rnd.own is not None else None
                     await self._plan_once(rnd, decision)
                     if rnd.own is not None and rnd.own.revision != before:
@@ -932,13 +967,28 @@ class Agent:
                        and not self._discarded)
                 if due and (all_in or waited) and until_start_s <= 0.0:
                     assert rnd.own is not None
-                    revision = rnd.own.revision
-                    if await self._upload(rnd):
-                        uploaded_rev = revision
+                    hold = self._departure_hold(rnd) if departing else "go"
+                    if hold == "late":
+                        self._force_replan = True  # its schedule is behind it: from the hover
+                    elif hold == "go":
+                        revision = rnd.own.revision
+                        if await self._upload(rnd):
+                            uploaded_rev = revision
+                            if self._holding:
+                                self._holding = False
+                                self.events.emit(
+                                    "departure_release", epoch=rnd.epoch,
+                                    held_s=round(self._proto_now() - held_from_s, 3),
+                                    settled=self._departing(False))
+                            departed = True
                 self._round_changed.clear()
                 timeout: float | None = None
                 if uploaded_rev is None or rnd.own is None or uploaded_rev != rnd.own.revision:
-                    timeout = max(0.0, min(_POLL_S * 4, until_start_s))
+                    # Commits wake the wait; the poll is for the plan clock's start and the
+                    # commit wait. (A zero timeout past the start spun the loop for the whole
+                    # commit wait, and so does a departure hold.)
+                    timeout = min(_POLL_S * 4, until_start_s) if until_start_s > 0.0 \
+                        else _POLL_S * 4
                 if self._force_replan:
                     timeout = 0.0  # now, not at the next unrelated message
                 with contextlib.suppress(TimeoutError):
@@ -949,6 +999,34 @@ class Agent:
         except Exception:
             log.exception("%s: planning round %d failed", self.me, rnd.epoch)
             self.events.emit("plan_failed", epoch=rnd.epoch)
+
+    def _departing(self, departed: bool) -> bool:
+        """Whether this UAV hovers in a departure epoch, not sent on its way yet, and within
+        the hold's deadline (:mod:`agent.departure`)."""
+        return (self._departure_epoch and not departed
+                and self._speed_m_s() <= HOVER_SPEED_M_S
+                and self._plan_now() / self.clock.speedup < HOLD_MAX_S)
+
+    def _settled(self, rnd: PlanningRound, with_own: bool) -> bool:
+        """Whether the higher-priority prefix (and, ``with_own``, the own commit) has settled."""
+        commits = rnd.commits()
+        chain = [commits.get(u) for u in rnd.higher] + ([rnd.own] if with_own else [])
+        return settled(chain, self.mission.scene.safe_distance_m)
+
+    def _departure_hold(self, rnd: PlanningRound) -> str:
+        """Whether a departing UAV may upload now: "go"; "hold" while its commit does not join
+        the settled prefix or its plan's (waited) departure is still ahead; "late" when the
+        plan's schedule is behind the hovering vehicle (plan again first)."""
+        own = rnd.own
+        assert own is not None
+        if not self._settled(rnd, with_own=True):
+            return "hold"
+        # A plan from a hover departs v/(2a) after it starts moving (``_departure``).
+        behind_s = self._plan_now() - (own.depart_s - self.mission.scene.speed_m_s
+                                       / (2 * _ACCEL_M_S2))
+        if behind_s < 0.0:
+            return "hold"
+        return "late" if behind_s > _HOLD_LATE_S * self.clock.speedup else "go"
 
     async def _link_back(self) -> bool:
         """Wait while the vehicle link is down; True when it was down.
@@ -1053,9 +1131,13 @@ class Agent:
             lower = [o for o in lower if o.uav_id not in close]
         seed = uav_seed(rnd.epoch * 1_000_003 + (0 if first else rnd.replans + 1),
                         self.me) % (2**63)
+        # A departing UAV leaves when its plan says: it may wait at its start for the higher
+        # ones to pass instead of detouring round them (agent.departure).
+        wait_s = self.mission.planner.max_wait_s if self._holding else 0.0
         t0 = time.perf_counter()
         result = await asyncio.to_thread(
-            plan_own, scene, task, channel, [*others, *lower], self.mission.planner, seed)
+            plan_own, scene, task, channel, [*others, *lower], self.mission.planner, seed,
+            max_wait_s=wait_s)
         if result.trajectory is None and lower:
             log.info("%s: infeasible with the lower-priority flights; planning without them",
                      self.me)
@@ -1063,7 +1145,8 @@ class Agent:
                              uavs=sorted({o.uav_id for o in lower}), reason="infeasible")
             lower = []
             result = await asyncio.to_thread(
-                plan_own, scene, task, channel, others, self.mission.planner, seed)
+                plan_own, scene, task, channel, others, self.mission.planner, seed,
+                max_wait_s=wait_s)
         escape = sorted(set(close_at_departure(
             others, (*start, scene.cruise_altitude_m), depart_s, scene.safe_distance_m)))
         fresh_s = depart_s + _ESCAPE_SEPARATIONS * scene.safe_distance_m / scene.speed_m_s
@@ -1079,7 +1162,7 @@ class Agent:
                 result = await asyncio.to_thread(
                     plan_own, scene, task, channel,
                     [*escape_obstacles(others, escape, open_s), *lower], self.mission.planner,
-                    seed)
+                    seed, max_wait_s=wait_s)
                 if result.trajectory is not None:
                     self._escape_deadlines.update(dict.fromkeys(escape, open_s))
                     break
@@ -1377,8 +1460,9 @@ class Agent:
                 self._check_deviation(pos)  # not on a stale position while the link is down
 
     def _check_deviation(self, pos: tuple[float, float, float]) -> None:
-        if self.arrived or self.own is None or not self._own_telemetry_trusted():
-            return
+        if self.arrived or self.own is None or not self._own_telemetry_trusted() \
+                or self._holding:
+            return  # (a departure hold keeps the vehicle at its start on purpose)
         now = self._proto_now()
         if now - self._last_deviation_s < _DEVIATION_COOLDOWN_S:
             return
