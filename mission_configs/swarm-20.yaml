@@ -19,7 +19,7 @@ threats:                                                # keep-out circles
 # 1.5 radii outward (300 m), across the direction of travel.
 
 start_area: {center: [0.0, 0.0], radius_m: 120.0}       # every fleet start lies inside
-target_area: {center: [1400.0, 0.0], radius_m: 120.0}   # target slots, 1.5 d_s apart
+target_area: {center: [1400.0, 0.0], radius_m: 120.0}   # target slots, 2.25 d_s apart (1.5 if they do not fit)
 
 geofence:                                               # polygon [m], altitude band [m]
   polygon: [[-250.0, -650.0], [1650.0, -650.0], [1650.0, 650.0], [-250.0, 650.0]]
@@ -34,24 +34,28 @@ agent:
                              # UAVs: each peer keeps 19 links with 4 keep-alives per lease
   on_shutdown: continue      # continue | hold | rtl
 
-fleet:                       # 20 UAVs on a 40 m grid; ids and starts [east, north] [m]
-  - {id: uav1, start: [-80.0, 60.0]}
-  - {id: uav2, start: [-40.0, 60.0]}
+# 20 UAVs on a 40 m grid; ids and starts [east, north] [m]. Planning priority follows the ids
+# (uav2 before uav10), so they are numbered from the front (east, towards the target): a
+# leader planned first then never has to pass a follower still hovering at its start, and
+# the followers wait their turn.
+fleet:
+  - {id: uav1, start: [80.0, 60.0]}
+  - {id: uav2, start: [40.0, 60.0]}
   - {id: uav3, start: [0.0, 60.0]}
-  - {id: uav4, start: [40.0, 60.0]}
-  - {id: uav5, start: [80.0, 60.0]}
-  - {id: uav6, start: [-80.0, 20.0]}
-  - {id: uav7, start: [-40.0, 20.0]}
+  - {id: uav4, start: [-40.0, 60.0]}
+  - {id: uav5, start: [-80.0, 60.0]}
+  - {id: uav6, start: [80.0, 20.0]}
+  - {id: uav7, start: [40.0, 20.0]}
   - {id: uav8, start: [0.0, 20.0]}
-  - {id: uav9, start: [40.0, 20.0]}
-  - {id: uav10, start: [80.0, 20.0]}
-  - {id: uav11, start: [-80.0, -20.0]}
-  - {id: uav12, start: [-40.0, -20.0]}
+  - {id: uav9, start: [-40.0, 20.0]}
+  - {id: uav10, start: [-80.0, 20.0]}
+  - {id: uav11, start: [80.0, -20.0]}
+  - {id: uav12, start: [40.0, -20.0]}
   - {id: uav13, start: [0.0, -20.0]}
-  - {id: uav14, start: [40.0, -20.0]}
-  - {id: uav15, start: [80.0, -20.0]}
-  - {id: uav16, start: [-80.0, -60.0]}
-  - {id: uav17, start: [-40.0, -60.0]}
+  - {id: uav14, start: [-40.0, -20.0]}
+  - {id: uav15, start: [-80.0, -20.0]}
+  - {id: uav16, start: [80.0, -60.0]}
+  - {id: uav17, start: [40.0, -60.0]}
   - {id: uav18, start: [0.0, -60.0]}
-  - {id: uav19, start: [40.0, -60.0]}
-  - {id: uav20, start: [80.0, -60.0]}
+  - {id: uav19, start: [-40.0, -60.0]}
+  - {id: uav20, start: [-80.0, -60.0]}
