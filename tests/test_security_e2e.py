@@ -245,14 +245,9 @@ async def test_rogues_change_no_plan_of_a_tls_swarm(tmp_path: Path) -> None:
         assert {e["epoch"] for e in evs} <= {e["epoch"] for e in epochs[uav]}
     # Ground truth: safe all along, both at their targets.
     targets = {u: evs[-1]["target_enu"] for u, evs in kinds("plan").items()}
+    # (Before target slots were 2.25 d_s apart this failed every run at the slots, 30 m
+    # apart then: 10.4-17.9 m, a vehicle ending 13 m past its slot.)
     d_m, at1, at2 = closest_approach(tmp_path, mission)
-    if d_m < mission.scene.safe_distance_m and any(
-            math.dist(at[:2], targets[u]) < 30.0 for u, at in (("uav1", at1), ("uav2", at2))):
-        # Known, reported on issue 4 (the rogues changed nothing: one epoch, equal digests,
-        # asserted above): at the target slots, 30 m apart, separation can still fall below
-        # d_s: a vehicle ended 13 m past its slot (17.6-17.9 m), and the higher-priority
-        # UAV's final approach passed the lower one already at its slot (11.4 m).
-        pytest.xfail(f"separation at the target slots: {d_m:.1f} m at {at1} / {at2}")
     assert d_m >= mission.scene.safe_distance_m, (d_m, at1, at2)
     for uav, target in targets.items():
         assert math.dist(final_position(tmp_path / f"track-{uav}.csv", mission), target) < 6.0
