@@ -17,7 +17,7 @@ airborne and hovering) a hovering UAV:
   so it is a fixed point of prioritised planning, and a plan made against it joins it. Rank 0
   plans at once, rank k after ranks < k: one plan each, with the CPU to itself, as the
   centralised planner would;
-* may wait at its start for the higher ones to pass (``plan_own``'s ``max_wait_s``) instead of
+* may wait at its start for the higher ones to pass (``plan_own``'s ``may_wait``) instead of
   detouring round them, and leaves when its plan says (``depart_s``);
 * uploads only while its own commit still joins the settled prefix; released after its plan's
   departure it plans again from where it hovers (the old schedule is behind it).

@@ -81,7 +81,7 @@ class PlannerParams:
 
     max_wait_s: float = 30.0
     """A UAV that hovers at its start may wait there up to this long for peers to pass first,
-    instead of detouring round them (``plan_own``'s ``max_wait_s``); 0: never waits [s]."""
+    instead of detouring round them (``plan_own``'s ``may_wait``); 0: never waits [s]."""
 
     def __post_init__(self) -> None:
         for name in ("particles", "iterations", "waypoints", "attempts"):

@@ -16,7 +16,7 @@ exact check (gate crossed, no threat entered, inside the geofence and the altitu
 d_s from every given trajectory at every instant). Otherwise the result is infeasible and names
 each violated constraint of the best attempt. Conflicts are resolved in space only (waypoints
 deviate), except that a UAV hovering at its start may wait there for peers to pass
-(``max_wait_s``). The cost plans for radius + ``threat_margin_m`` and
+(``may_wait``). The cost plans for radius + ``threat_margin_m`` and
 ``d_s + separation_margin_m`` so that the exact check passes with room to spare.
 
 Pipeline of one search: particles initialised through random points of the allocated gate ->
@@ -229,20 +229,17 @@ def _search(model: CostModel, task: UavTask, channel: Channel | None, scene: Sce
         x0[i] = h
     coarse = replace(model, exact_separation=False)
     best = np.asarray(optimiser(coarse, x0, bounds, params, rng), dtype=np.float64)
-    if not params.polish:
-        if hints:
-            rows = np.array([best, *hints])
-            return np.asarray(rows[int(np.argmin(model(rows)))])
-        return best
     cands = [best, *hints]
-    local = _near_peers(model, best, params.polish_reach_m)
-    x = redistribute(model.paths(best[None])[0]).ravel()
-    x = polish(local.smooth, x, iterations=params.polish_iterations)
-    cands.append(x)
-    path = model.paths(x[None])[0]
-    for absorb in (False, True):
-        snapped = snap_to_circles(path, model.threat_centers, model.threat_radii_m, absorb=absorb)
-        cands.append(snapped[1:-1].ravel())
+    if params.polish:
+        local = _near_peers(model, best, params.polish_reach_m)
+        x = redistribute(model.paths(best[None])[0]).ravel()
+        x = polish(local.smooth, x, iterations=params.polish_iterations)
+        cands.append(x)
+        path = model.paths(x[None])[0]
+        for absorb in (False, True):
+            snapped = snap_to_circles(path, model.threat_centers, model.threat_radii_m,
+                                      absorb=absorb)
+            cands.append(snapped[1:-1].ravel())
     rows = np.array(cands)
     return np.asarray(rows[int(np.argmin(model(rows)))])
 
@@ -284,6 +281,13 @@ def merge_short_legs(traj: Trajectory, min_leg_m: float, min_final_leg_m: float 
                       until_s=traj.until_s)
 
 
+WAIT_PREFERENCE_S = 5.0
+"""A plan that waits at its start is taken over one without a wait that arrives up to this
+much earlier [s]: the wait hovers where the UAV is already safe, while a detour that loses the
+same time crosses the lanes of the swarm (20 UAVs: 1601 m round against 18 s waited, the same
+arrival)."""
+
+
 def plan_own(
     scene: Scene,
     task: UavTask,
@@ -293,7 +297,7 @@ def plan_own(
     seed: int,
     *,
     optimiser: Optimiser = know_pso,
-    max_wait_s: float = 0.0,
+    may_wait: bool = False,
 ) -> PlanResult:
     """Plan ``task``'s UAV through ``channel`` against the committed ``others``.
 
@@ -304,8 +308,9 @@ def plan_own(
     random streams and wider margins. The first trajectory that passes the exact check is
     returned; else an infeasible result with the best attempt's violations.
 
-    ``max_wait_s`` > 0 lets a UAV that hovers at its start wait there (a later ``depart_s``)
-    instead of detouring round peers that pass first (:func:`clear_wait`): of the plan without
+    ``may_wait`` lets a UAV that hovers at its start wait there (a later ``depart_s``, up to
+    ``params.max_wait_s``) instead of detouring round peers that pass first
+    (:func:`clear_wait`): of the plan without
     a wait and the plan after the shortest wait that clears its peer-free path, the one that
     arrives first (the waiting one unless the other is ``WAIT_PREFERENCE_S`` earlier).
     Without it, 20 UAVs leaving a grid at once into two channels looped up to 300 m to fall
@@ -315,13 +320,13 @@ def plan_own(
     rng = np.random.default_rng(seed)
     wait_s = 0.0
     hints: tuple[FloatArray, ...] = ()
-    if max_wait_s > 0.0 and any(o.uav_id != task.uav_id for o in others):
+    if may_wait and params.max_wait_s > 0.0 and any(o.uav_id != task.uav_id for o in others):
         free = _plan_fixed(scene, task, channel, (), params, np.random.default_rng([seed, 1]),
                            optimiser)
         if free[0] is not None:
             hints = (free[2],)
             wait_s = clear_wait(free[0], others, scene.safe_distance_m
-                                + params.separation_margin_m, max_wait_s)
+                                + params.separation_margin_m, params.max_wait_s)
     now = _plan_fixed(scene, task, channel, others, params, rng, optimiser, hints)
     if wait_s > 0.0:
         later = _plan_fixed(scene, replace(task, depart_s=task.depart_s + wait_s), channel,
@@ -330,13 +335,6 @@ def plan_own(
                 now[0] is None or _arrival_s(later[0]) <= _arrival_s(now[0]) + WAIT_PREFERENCE_S):
             now = later
     return PlanResult(task.uav_id, now[0], now[1], time.perf_counter() - t0)
-
-
-WAIT_PREFERENCE_S = 5.0
-"""A plan that waits at its start is taken over one without a wait that arrives up to this
-much earlier [s]: the wait hovers where the UAV is already safe, while a detour that loses the
-same time crosses the lanes of the swarm (20 UAVs: 1601 m round against 18 s waited, the same
-arrival)."""
 
 
 def _arrival_s(traj: Trajectory) -> float:
@@ -470,7 +468,7 @@ def plan_fleet(
         task = by_id[uid]
         channel = scene.channel(allocation[uid]) if uid in allocation else None
         res = plan_own(scene, task, channel, committed, params, uav_seed(seed, uid),
-                       max_wait_s=params.max_wait_s)
+                       may_wait=True)
         results[uid] = res
         committed.append(res.trajectory if res.trajectory is not None else _parked(task, scene))
     return results
