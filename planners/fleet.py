@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import itertools
 import json
 import math
 import re
@@ -186,24 +187,18 @@ def assign_targets(
         start_v = lateral(starts[u]) if starts is not None and u in starts else 0.0
         return (lateral(ch.midpoint), along(ch.midpoint), ch.name, start_v, rank[u])
 
-    uav_sweep = sorted(ids, key=uav_key)
     out: dict[str, Point2] = {}
-    i = 0
-    while i < len(uav_sweep):
-        j = i
-        while j < len(uav_sweep) and channels_of[uav_sweep[j]].name == \
-                channels_of[uav_sweep[i]].name:
-            j += 1
-        mid = channels_of[uav_sweep[i]].midpoint
-        group = _deepest_first(used[slot_order[i:j]], mid)
-
-        def to_go(u: str, mid: Point2 = mid) -> tuple[float, int]:
-            s = starts.get(u) if starts is not None else None
-            return (round(math.dist(s, mid), _ROUND_M) if s is not None else 0.0, rank[u])
-
-        for u, k in zip(sorted(uav_sweep[i:j], key=to_go), group, strict=True):
-            out[u] = (float(used[slot_order[i + k]][0]), float(used[slot_order[i + k]][1]))
-        i = j
+    first = 0  # the channel's share of slot_order starts here
+    for _, run in itertools.groupby(sorted(ids, key=uav_key), key=lambda u: channels_of[u].name):
+        group = list(run)
+        mid = channels_of[group[0]].midpoint
+        mine = [slot_order[first + k] for k in range(len(group))]
+        by_arrival = sorted(group, key=lambda u: (
+            round(math.dist(starts[u], mid), _ROUND_M)
+            if starts is not None and u in starts else 0.0, rank[u]))
+        for u, k in zip(by_arrival, _deepest_first(used[mine], mid), strict=True):
+            out[u] = (float(used[mine[k]][0]), float(used[mine[k]][1]))
+        first += len(group)
     return out
 
 
