@@ -297,7 +297,9 @@ class Agent:
         """Per escaped UAV, when this epoch's escape from it must have opened d_s [plan s]."""
         self._departure_epoch = False
         """Whether the current epoch is a departure (agent.departure): every member hovered."""
-        self._holding = False
+        self._departed = True
+        """False from a departure epoch's adoption (agent.departure: every member hovered)
+        until this UAV's first upload in it."""
         self._settle_until_s = -math.inf
         self._plan_walls: collections.deque[float] = collections.deque(maxlen=_PLAN_TIMES_KEPT)
         """Wall time of the latest own plans [s] (how far ahead the next one must start)."""
@@ -748,6 +750,7 @@ class Agent:
         decision = decide(self.mission, ann)
         self.decision = decision
         self._departure_epoch = is_departure_epoch(ann)
+        self._departed = not self._departure_epoch
         self.digest = decision.digest
         self.events.emit("epoch", epoch=ann.epoch, members=list(ann.members),
                          announcer=ann.announcer)
@@ -762,7 +765,6 @@ class Agent:
             self._plan_task.cancel()
         self._force_replan = False
         self._discarded = False
-        self._holding = False
         self._escape_deadlines = {}  # deadlines on the old epoch's plan clock
         self._plan_task = asyncio.get_running_loop().create_task(
             self._plan_round(adopt.round, decision), name=f"plan-e{ann.epoch}")
@@ -938,20 +940,17 @@ class Agent:
 
     async def _plan_round(self, rnd: PlanningRound, decision: RoundDecision) -> None:
         """Plan, replan on conflicting higher-priority commits, upload when the plan starts."""
-        adopted_s = held_from_s = self._proto_now()
+        adopted_s = self._proto_now()
         uploaded_rev: int | None = None
-        departed = not self._departure_epoch
+        if self._departing():
+            self.events.emit("departure_hold", epoch=rnd.epoch)
         try:
             while True:
                 if await self._link_back():
                     # What was planned before the loss is not what the vehicle flew meanwhile
                     # (its last mission): plan afresh from where it really is now.
                     self._force_replan = True
-                departing = self._departing(departed)
-                if departing and not self._holding:
-                    self._holding = True
-                    held_from_s = self._proto_now()
-                    self.events.emit("departure_hold", epoch=rnd.epoch)
+                departing = self._departing()
                 ready = not departing or self._settled(rnd, with_own=False)
                 if (rnd.needs_plan or self._force_replan or rnd.own is None) and ready:
                     before = rnd.own.revision if rnd.own is not None else None
@@ -974,13 +973,12 @@ class Agent:
                         revision = rnd.own.revision
                         if await self._upload(rnd):
                             uploaded_rev = revision
-                            if self._holding:
-                                self._holding = False
+                            if not self._departed:
+                                self._departed = True
                                 self.events.emit(
                                     "departure_release", epoch=rnd.epoch,
-                                    held_s=round(self._proto_now() - held_from_s, 3),
-                                    settled=self._departing(False))
-                            departed = True
+                                    held_s=round(self._proto_now() - adopted_s, 3),
+                                    settled=departing)
                 self._round_changed.clear()
                 timeout: float | None = None
                 if uploaded_rev is None or rnd.own is None or uploaded_rev != rnd.own.revision:
@@ -1000,11 +998,10 @@ class Agent:
             log.exception("%s: planning round %d failed", self.me, rnd.epoch)
             self.events.emit("plan_failed", epoch=rnd.epoch)
 
-    def _departing(self, departed: bool) -> bool:
+    def _departing(self) -> bool:
         """Whether this UAV hovers in a departure epoch, not sent on its way yet, and within
         the hold's deadline (:mod:`agent.departure`)."""
-        return (self._departure_epoch and not departed
-                and self._speed_m_s() <= HOVER_SPEED_M_S
+        return (not self._departed and self._speed_m_s() <= HOVER_SPEED_M_S
                 and self._plan_now() / self.clock.speedup < HOLD_MAX_S)
 
     def _settled(self, rnd: PlanningRound, with_own: bool) -> bool:
@@ -1021,9 +1018,7 @@ class Agent:
         assert own is not None
         if not self._settled(rnd, with_own=True):
             return "hold"
-        # A plan from a hover departs v/(2a) after it starts moving (``_departure``).
-        behind_s = self._plan_now() - (own.depart_s - self.mission.scene.speed_m_s
-                                       / (2 * _ACCEL_M_S2))
+        behind_s = self._plan_now() - (own.depart_s - self._spin_up_s())
         if behind_s < 0.0:
             return "hold"
         return "late" if behind_s > _HOLD_LATE_S * self.clock.speedup else "go"
@@ -1062,8 +1057,12 @@ class Agent:
             depart_s = now + ahead_s * self.clock.speedup
             moving = self._speed_m_s() > 1.0
         if not moving:
-            depart_s += self.mission.scene.speed_m_s / (2 * _ACCEL_M_S2)
+            depart_s += self._spin_up_s()
         return start, depart_s + self._climb_s()
+
+    def _spin_up_s(self) -> float:
+        """How much later than from cruise speed a plan from a hover is flown: v/(2a) [s]."""
+        return self.mission.scene.speed_m_s / (2 * _ACCEL_M_S2)
 
     def _replan_ahead_s(self) -> float:
         """How far ahead of now a replan in flight starts [s, wall] (``_REPLAN_AHEAD_S``)."""
@@ -1133,11 +1132,11 @@ class Agent:
                         self.me) % (2**63)
         # A departing UAV leaves when its plan says: it may wait at its start for the higher
         # ones to pass instead of detouring round them (agent.departure).
-        wait_s = self.mission.planner.max_wait_s if self._holding else 0.0
+        may_wait = self._departing()
         t0 = time.perf_counter()
         result = await asyncio.to_thread(
             plan_own, scene, task, channel, [*others, *lower], self.mission.planner, seed,
-            max_wait_s=wait_s)
+            may_wait=may_wait)
         if result.trajectory is None and lower:
             log.info("%s: infeasible with the lower-priority flights; planning without them",
                      self.me)
@@ -1146,7 +1145,7 @@ class Agent:
             lower = []
             result = await asyncio.to_thread(
                 plan_own, scene, task, channel, others, self.mission.planner, seed,
-                max_wait_s=wait_s)
+                may_wait=may_wait)
         escape = sorted(set(close_at_departure(
             others, (*start, scene.cruise_altitude_m), depart_s, scene.safe_distance_m)))
         fresh_s = depart_s + _ESCAPE_SEPARATIONS * scene.safe_distance_m / scene.speed_m_s
@@ -1162,7 +1161,7 @@ class Agent:
                 result = await asyncio.to_thread(
                     plan_own, scene, task, channel,
                     [*escape_obstacles(others, escape, open_s), *lower], self.mission.planner,
-                    seed, max_wait_s=wait_s)
+                    seed, may_wait=may_wait)
                 if result.trajectory is not None:
                     self._escape_deadlines.update(dict.fromkeys(escape, open_s))
                     break
@@ -1461,7 +1460,7 @@ class Agent:
 
     def _check_deviation(self, pos: tuple[float, float, float]) -> None:
         if self.arrived or self.own is None or not self._own_telemetry_trusted() \
-                or self._holding:
+                or self._departing():
             return  # (a departure hold keeps the vehicle at its start on purpose)
         now = self._proto_now()
         if now - self._last_deviation_s < _DEVIATION_COOLDOWN_S:
