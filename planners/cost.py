@@ -4,14 +4,16 @@ Decision variables are the ``K`` interior waypoints at cruise altitude, flattene
 ``x = (e1, n1, ..., eK, nK)`` [m]; a row of ``X (n_particles, 2K)`` is one candidate path
 ``start -> w1 -> ... -> wK -> target``. For each row::
 
-    cost = length + W * (gate_miss + threat_depth + fence_out + separation_short)
+    cost = length + W * (gate_miss + threat_depth + fence_out + separation_short + sharp_turns)
 
 all in metres: ``gate_miss`` is how far the path passes from its allocated gate (eq. (9) made
 graded: 0 when it crosses), ``threat_depth`` the summed depth of every segment into every
 (margin-inflated) threat circle, ``fence_out`` the summed distance of vertices outside the
 geofence, ``separation_short`` the summed shortfall below ``d_s + margin`` of the space-time
-minimum distance to each peer trajectory. The penalty grows with the size of the violation, so
-the swarm is led towards legality instead of facing the paper's flat +1000 cliff.
+minimum distance to each peer trajectory, ``sharp_turns`` the turns beyond what the vehicle
+flies on time, as metres of swing (:mod:`planners.cornering`). The penalty grows with the size
+of the violation, so the swarm is led towards legality instead of facing the paper's flat +1000
+cliff.
 
 Separation has two modes. ``exact_separation=True`` (the polish) uses the closed-form minimum
 over time of :func:`planners.geometry.min_distance_timed_batch`. The swarm search uses
@@ -27,6 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from planners.cornering import turn_excess_m
 from planners.geometry import (
     FloatArray,
     TimedPolylines,
@@ -62,6 +65,11 @@ class CostModel:
     depart_s: float
     weight: float
     """W: cost per metre of violation [m/m]."""
+    corner_accel_m_s2: float = float("inf")
+    """The vehicle's horizontal acceleration for the turn limit (inf: turns cost nothing)
+    [m/s^2]."""
+    start_velocity: FloatArray | None = None
+    """(2,) horizontal velocity at the start [m/s]; None from a hover."""
     exact_separation: bool = True
     """Closed-form separation (True) or the sampled time grid (False)."""
     sample_dt_s: float = 2.0
@@ -113,11 +121,11 @@ class CostModel:
         return p
 
     def evaluate(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Lengths ``(n,)`` [m] and violations ``(n, 4)`` [m]: gate miss, threat depth,
-        fence outside, separation shortfall."""
+        """Lengths ``(n,)`` [m] and violations ``(n, 5)`` [m]: gate miss, threat depth,
+        fence outside, separation shortfall, sharp turns."""
         p = self.paths(x)
         n = p.shape[0]
-        out = np.zeros((n, 4))
+        out = np.zeros((n, 5))
         a = p[:, :-1]
         d = p[:, 1:] - a  # (n, k+1, 2) segment vectors
         dd = np.einsum("nkc,nkc->nk", d, d)
@@ -155,6 +163,9 @@ class CostModel:
             p3[..., 2] = self.altitude_m
             dmin = min_distance_timed_batch(p3, times, self.peers)
             out[:, 3] = np.maximum(self.separation_m - dmin, 0.0).sum(axis=1)
+        if self.corner_accel_m_s2 < float("inf"):
+            out[:, 4] = turn_excess_m(p, self.start_velocity, self.speed_m_s,
+                                      self.corner_accel_m_s2)
         return seg.sum(axis=1), out
 
     def _hold_distance(
@@ -246,7 +257,7 @@ class CostModel:
         return np.asarray(np.sqrt(dmin))
 
     def violations(self, x: FloatArray) -> FloatArray:
-        """``(n, 4)`` violations [m] (see :meth:`evaluate`)."""
+        """``(n, 5)`` violations [m] (see :meth:`evaluate`)."""
         return self.evaluate(x)[1]
 
     def __call__(self, x: FloatArray) -> FloatArray:

@@ -83,10 +83,17 @@ class PlannerParams:
     """A UAV that hovers at its start may wait there up to this long for peers to pass first,
     instead of detouring round them (``plan_own``'s ``may_wait``); 0: never waits [s]."""
 
+    corner_accel_m_s2: float = 3.0
+    """The vehicle's horizontal acceleration (PX4 MPC_ACC_HOR, the sitl vehicle's): turns
+    sharper than the vehicle flies on time cost ``v^2 / a`` metres per radian beyond
+    :data:`planners.cornering.MAX_TURN_DEG`; inf: turns cost nothing [m/s^2]."""
+
     def __post_init__(self) -> None:
         for name in ("particles", "iterations", "waypoints", "attempts"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"planner.{name} must be >= 1, got {getattr(self, name)}")
+        if not self.corner_accel_m_s2 > 0.0:
+            raise ValueError(f"planner.corner_accel_m_s2 must be > 0, got {self.corner_accel_m_s2}")
         if self.variant not in ("know-pso", "pso"):
             raise ValueError(f"planner.variant must be 'know-pso' or 'pso', got {self.variant!r}")
         if not 0.0 < self.good_fraction <= 0.5:

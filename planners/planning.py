@@ -32,12 +32,14 @@ to cross earlier ones.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from planners.cornering import turn_excess_m
 from planners.cost import CostModel
 from planners.fleet import priority_order, uav_seed
 from planners.geometry import (
@@ -60,6 +62,7 @@ __all__ = [
     "Violation",
     "build_cost",
     "clear_wait",
+    "flyable",
     "initial_swarm",
     "know_pso",
     "merge_short_legs",
@@ -130,6 +133,8 @@ def build_cost(
         speed_m_s=scene.speed_m_s,
         depart_s=task.depart_s,
         weight=params.penalty_weight,
+        corner_accel_m_s2=params.corner_accel_m_s2,
+        start_velocity=None if task.velocity is None else np.array(task.velocity, dtype=float),
     )
 
 
@@ -305,14 +310,15 @@ def plan_own(
     altitude outside the band, a peer within d_s of the start at departure or parked within d_s
     of the target) are reported at once. Otherwise up to ``params.attempts`` searches: the first
     against the peers relevant to the nominal path, later ones against all peers, with fresh
-    random streams and wider margins. The first trajectory that passes the exact check is
-    returned; else an infeasible result with the best attempt's violations.
+    random streams and wider margins. The first trajectory that passes the exact check and is
+    :func:`flyable` is returned (else the first that passes the check); else an infeasible
+    result with the best attempt's violations.
 
     ``may_wait`` lets a UAV that hovers at its start wait there (a later ``depart_s``, up to
     ``params.max_wait_s``) instead of detouring round peers that pass first
-    (:func:`clear_wait`): of the plan without
-    a wait and the plan after the shortest wait that clears its peer-free path, the one that
-    arrives first (the waiting one unless the other is ``WAIT_PREFERENCE_S`` earlier).
+    (:func:`clear_wait`): of the plan without a wait and the plan after the shortest wait that
+    clears its peer-free path, the flyable one, else the one that arrives first (the waiting
+    one unless the other is ``WAIT_PREFERENCE_S`` earlier).
     Without it, 20 UAVs leaving a grid at once into two channels looped up to 300 m to fall
     in line.
     """
@@ -332,13 +338,23 @@ def plan_own(
         later = _plan_fixed(scene, replace(task, depart_s=task.depart_s + wait_s), channel,
                             others, params, np.random.default_rng([seed, 2]), optimiser, hints)
         if later[0] is not None and (
-                now[0] is None or _arrival_s(later[0]) <= _arrival_s(now[0]) + WAIT_PREFERENCE_S):
+                now[0] is None or _waits_better(later[0], now[0], task, params)):
             now = later
     return PlanResult(task.uav_id, now[0], now[1], time.perf_counter() - t0)
 
 
 def _arrival_s(traj: Trajectory) -> float:
     return float(traj.times()[-1])
+
+
+def _waits_better(later: Trajectory, now: Trajectory, task: UavTask,
+                  params: PlannerParams) -> bool:
+    """The waiting plan over the one without a wait: it is flyable and the other is not, or
+    both are (or neither is) and it arrives at most ``WAIT_PREFERENCE_S`` later."""
+    fly_later, fly_now = flyable(later, task, params), flyable(now, task, params)
+    if fly_later != fly_now:
+        return fly_later
+    return _arrival_s(later) <= _arrival_s(now) + WAIT_PREFERENCE_S
 
 
 def clear_wait(free: Trajectory, others: Sequence[Trajectory], clearance_m: float,
@@ -376,30 +392,55 @@ def _plan_fixed(
     hints: Sequence[FloatArray] = (),
 ) -> tuple[Trajectory | None, tuple[Violation, ...], FloatArray]:
     """The searches of :func:`plan_own` at ``task.depart_s``: a checked trajectory, or None
-    and the best attempt's violations; and the last search's decision row."""
+    and the best attempt's violations; and the last search's decision row.
+
+    The first checked and :func:`flyable` trajectory ends the attempts; else the first checked
+    one is returned, and when none passed, one more search without the turn limit."""
     unavoidable = _unavoidable(scene, task, others)
     if unavoidable:
         return None, unavoidable, np.zeros(0)
     best: tuple[Violation, ...] | None = None
+    legal: tuple[Trajectory, FloatArray] | None = None  # passed the check, turns too sharp
     x = np.zeros(0)
-    for attempt in range(params.attempts):
+    schedule = [(a, params.corner_accel_m_s2) for a in range(params.attempts)]
+    if math.isfinite(params.corner_accel_m_s2):
+        # The turn limit is soft: sharp but separated beats no plan (a replan in flight).
+        schedule.append((params.attempts - 1, math.inf))
+    for attempt, accel in schedule:
+        if math.isinf(accel) and legal is not None:
+            break
         widen = 1.0 + 2.0 * attempt
         tries = replace(params, threat_margin_m=params.threat_margin_m * widen,
-                        separation_margin_m=params.separation_margin_m * widen)
+                        separation_margin_m=params.separation_margin_m * widen,
+                        corner_accel_m_s2=accel)
         model = build_cost(scene, task, channel, others, tries,
                            relevance_m=params.relevance_m if attempt == 0 else None)
         x = _search(model, task, channel, scene, params, rng, optimiser, hints)
         traj = _trajectory(task, scene, x)
         lean = merge_short_legs(traj, params.min_leg_m, params.min_final_leg_m)
+        violations: tuple[Violation, ...] = ()
         if lean is not traj and not check_trajectory(scene, lean, channel, others):
-            return lean, (), x
-        violations = check_trajectory(scene, traj, channel, others)
+            traj = lean
+        else:
+            violations = check_trajectory(scene, traj, channel, others)
         if not violations:
-            return traj, (), x
-        if best is None or len(violations) < len(best):
+            if flyable(traj, task, params):
+                return traj, (), x
+            legal = legal or (traj, x)
+        elif best is None or len(violations) < len(best):
             best = violations
+    if legal is not None:
+        return legal[0], (), legal[1]
     assert best is not None
     return None, best, x
+
+
+def flyable(traj: Trajectory, task: UavTask, params: PlannerParams) -> bool:
+    """Whether the vehicle flies ``traj`` on time: no turn sharper than
+    :data:`planners.cornering.MAX_TURN_DEG` (:mod:`planners.cornering`)."""
+    velocity = None if task.velocity is None else np.array(task.velocity, dtype=np.float64)
+    return float(turn_excess_m(traj.waypoints[:, :2], velocity, traj.speed_m_s,
+                               params.corner_accel_m_s2)) <= 1e-6
 
 
 def _unavoidable(

@@ -109,6 +109,9 @@ class UavTask:
     """Its own target slot (east, north) [m]."""
     depart_s: float = 0.0
     """When the UAV leaves ``start`` [s], on the plan's clock."""
+    velocity: Point2 | None = None
+    """Its horizontal velocity (east, north) at ``start`` [m/s] when it is moving as the plan
+    takes effect (the first waypoint is then a turn too); None from a hover."""
 
 
 def _frozen_array(values: object, ncols: int) -> NDArray[np.float64]:
