@@ -220,10 +220,11 @@ def channel_constraint(mission: Mission, channel: Channel, start: Point2) -> Cha
 
 
 def own_task(
-    decision: RoundDecision, me: str, start: Point2, depart_s: float
+    decision: RoundDecision, me: str, start: Point2, depart_s: float,
+    velocity: Point2 | None = None,
 ) -> UavTask:
-    """This agent's planning problem in the round."""
-    return UavTask(me, start, decision.targets[me], depart_s=depart_s)
+    """This agent's planning problem in the round (``velocity``: None from a hover)."""
+    return UavTask(me, start, decision.targets[me], depart_s=depart_s, velocity=velocity)
 
 
 def commit_trajectory(commit: PlanCommit, shift_s: float = 0.0) -> Trajectory:

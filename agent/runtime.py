@@ -1038,14 +1038,19 @@ class Agent:
             await asyncio.sleep(_POLL_S)
         return True
 
-    def _departure(self, decision: RoundDecision) -> tuple[tuple[float, float], float]:
-        """Where the next plan starts and when, on the current epoch's plan clock.
+    def _departure(
+        self, decision: RoundDecision
+    ) -> tuple[tuple[float, float], float, tuple[float, float] | None]:
+        """Where the next plan starts, when on the current epoch's plan clock, and the
+        vehicle's velocity then (None from a hover: the plan's first waypoint is no turn).
 
         Before the epoch's plan takes effect that is the announced snapshot at t = 0; after,
         where the vehicle will be ``_REPLAN_AHEAD_S`` from now. From a hover the vehicle needs
         v/(2a) longer than the constant-speed schedule, so departure is moved by that much.
         """
         now = self._plan_now()
+        vs = self._vehicle.state if self._vehicle is not None else None
+        v = self._velocity_enu(vs) if vs is not None else (0.0, 0.0, 0.0)
         if now < 0.0:
             start, depart_s = decision.positions[self.me], 0.0
             moving = decision.airborne.get(self.me, False) and self._speed_m_s() > 1.0
@@ -1058,7 +1063,7 @@ class Agent:
             moving = self._speed_m_s() > 1.0
         if not moving:
             depart_s += self._spin_up_s()
-        return start, depart_s + self._climb_s()
+        return start, depart_s + self._climb_s(), (v[0], v[1]) if moving else None
 
     def _spin_up_s(self) -> float:
         """How much later than from cruise speed a plan from a hover is flown: v/(2a) [s]."""
@@ -1099,7 +1104,7 @@ class Agent:
             self._force_replan = True
             await asyncio.sleep(_REFUSED_RETRY_S)
             return
-        start, depart_s = self._departure(decision)
+        start, depart_s, velocity = self._departure(decision)
         self._force_replan = False
         target = decision.targets[self.me]
         channel = channel_constraint(self.mission, scene.channel(decision.allocation[self.me]),
@@ -1111,7 +1116,7 @@ class Agent:
             if self.arrived:  # at the target of this plan too (sim waits for it after a plan)
                 self.events.emit("target_reached", uav=self.me, epoch=rnd.epoch)
             return
-        task = own_task(decision, self.me, start, depart_s)
+        task = own_task(decision, self.me, start, depart_s, velocity)
         from_s = self._check_from(depart_s)
         others = self._obstacles(rnd, from_s)
         planned_against = {c.uav: c.revision for c in rnd.constraints()}
