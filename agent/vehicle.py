@@ -776,7 +776,11 @@ class Vehicle:
           switch went unseen was forced back to an item 0 already behind the vehicle, which
           turned round in front of its follower (seen in a swarm run); PX4 flies a new upload
           from item 0 by itself, and every upload is made distinct.
-        - HOLD in the air (mission finished, or paused): starts the new mission.
+        - HOLD in the air (mission finished, or paused): starts the new mission. A mission that
+          had just finished counts as HOLD while the mode still reads MISSION: PX4 hovers in
+          HOLD at its end, and the mode comes with the 1 Hz heartbeat while the progress is
+          fresher (an upload 0.4 s after the take-off mission ended was never flown: the
+          vehicle hovered 3.6 s while its plan left without it, 20 UAVs).
         - On the ground: only uploads; nothing arms before :meth:`arm_and_start` (the go).
         - Any other mode (RTL, LAND: a failsafe or the operator): only uploads, never overrides.
         """
@@ -795,7 +799,7 @@ class Vehicle:
                         s.flight_mode,
                     )
                 return report
-            if s.flight_mode == "HOLD":
+            if s.flight_mode == "HOLD" or before.mission_complete:
                 await self._command(
                     "start mission", lambda: self._mission.start_mission(), self.command_timeout_s
                 )

@@ -308,3 +308,20 @@ async def test_an_idle_vehicle_is_asked_for_fewer_position_samples(vehicle: Vehi
     again = await _position_samples(vehicle, 1.5)
     assert idle < 0.7 * flying, (flying, idle)
     assert again > 1.4 * idle, (idle, again)
+
+
+async def test_a_mission_uploaded_as_the_last_one_ends_is_flown(vehicle: Vehicle) -> None:
+    """PX4 hovers in HOLD at a mission's end, but the mode comes with the 1 Hz heartbeat: an
+    upload right after the progress says "finished" still reads MISSION, and PX4 would not
+    fly it by itself. The adapter starts it (the vehicle in HOLD, the new mission flown)."""
+    short = _mission([(0.0, 0.0, 20.0), (20.0, 0.0, 20.0)])
+    await vehicle.upload(short)
+    await vehicle.arm_and_start()
+    await vehicle.wait_for(lambda s: s.mission_complete, timeout_s=30.0, what="finished")
+    north = _mission(NORTH)
+    await vehicle.replace_mission_in_flight(north, verify_s=1.0)
+    flying = await vehicle.wait_for(
+        lambda s: s.flight_mode == "MISSION" and s.mission_total == len(NORTH)
+        and not s.mission_complete and _distance_m(s, north.items[0]) < 3.0,
+        timeout_s=15.0, what="new item 0 reached")
+    assert flying.in_air
