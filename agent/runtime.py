@@ -966,7 +966,7 @@ class Agent:
                        and not self._discarded)
                 if due and (all_in or waited) and until_start_s <= 0.0:
                     assert rnd.own is not None
-                    hold = self._departure_hold(rnd) if departing else "go"
+                    hold = "go" if self._departed else self._departure_hold(rnd, departing)
                     if hold == "late":
                         self._force_replan = True  # its schedule is behind it: from the hover
                     elif hold == "go":
@@ -1010,13 +1010,15 @@ class Agent:
         chain = [commits.get(u) for u in rnd.higher] + ([rnd.own] if with_own else [])
         return settled(chain, self.mission.scene.safe_distance_m)
 
-    def _departure_hold(self, rnd: PlanningRound) -> str:
-        """Whether a departing UAV may upload now: "go"; "hold" while its commit does not join
-        the settled prefix or its plan's (waited) departure is still ahead; "late" when the
-        plan's schedule is behind the hovering vehicle (plan again first)."""
+    def _departure_hold(self, rnd: PlanningRound, settle: bool) -> str:
+        """Whether a UAV not yet sent on its way may upload now: "go"; "hold" while (``settle``)
+        its commit does not join the settled prefix, or its plan's (waited) departure is still
+        ahead; "late" when the plan's schedule is behind the hovering vehicle (plan again
+        first). Past the hold's deadline ``settle`` is off but lateness still counts: a plan
+        made 60 s earlier, uploaded as it was, put nine UAVs 370-420 m behind their plans."""
         own = rnd.own
         assert own is not None
-        if not self._settled(rnd, with_own=True):
+        if settle and not self._settled(rnd, with_own=True):
             return "hold"
         behind_s = self._plan_now() - (own.depart_s - self._spin_up_s())
         if behind_s < 0.0:
