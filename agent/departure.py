@@ -22,8 +22,10 @@ airborne and hovering) a hovering UAV:
 * uploads only while its own commit still joins the settled prefix; released after its plan's
   departure it plans again from where it hovers (the old schedule is behind it).
 
-A hold has a deadline (``HOLD_MAX_S`` past the plan clock's start): then the UAV plans and
-leaves on what it has, as before the departure rule, so that no fault keeps a swarm hovering.
+A hold has a deadline (``HOLD_MAX_S`` past the plan clock's start): then the UAV leaves on
+what it has, as before the departure rule, so that no fault keeps a swarm hovering; a commit
+whose departure is behind it by then is planned again from the hover first
+(:func:`hold_decision`).
 
 Pure: the runtime passes the commits in.
 """
@@ -33,13 +35,16 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Sequence
+from typing import Literal
 
 from agent.horizon import HOVER_SPEED_M_S
 from agent.messages import EpochAnnounce, PlanCommit
 from agent.round import commit_trajectory
 from planners.safety import min_separation
 
-__all__ = ["HOLD_MAX_S", "is_departure_epoch", "settled"]
+__all__ = ["HOLD_MAX_S", "Hold", "hold_decision", "is_departure_epoch", "settled"]
+
+Hold = Literal["go", "hold", "late"]
 
 HOLD_MAX_S = 60.0
 """Longest hold past the plan clock's start [s, wall]: then a UAV leaves on what it has."""
@@ -51,6 +56,29 @@ def is_departure_epoch(announce: EpochAnnounce) -> bool:
         s.airborne and math.hypot(*s.velocity_enu[:2]) <= HOVER_SPEED_M_S
         for s in announce.snapshot
     )
+
+
+def hold_decision(settle: bool, joins_settled: bool, behind_s: float, late_s: float) -> Hold:
+    """Whether a UAV not yet sent on its way uploads its commit now.
+
+    Args:
+        settle: the hold's settled-prefix rule applies (a departure, within its deadline).
+        joins_settled: the own commit joins the settled prefix.
+        behind_s: how far the plan clock is past the commit's departure less the spin-up
+            (negative: the departure is still ahead) [s, plan clock].
+        late_s: how far behind a hovering vehicle may still fly it [s, plan clock].
+
+    Returns:
+        "hold" while (``settle``) the commit does not join the settled prefix or its
+        departure is ahead; "late" when its schedule is behind the vehicle (plan again from
+        the hover), with or without ``settle``: a plan made 60 s earlier, flown as it was past
+        the deadline, put nine UAVs 370-420 m behind their plans; else "go".
+    """
+    if settle and not joins_settled:
+        return "hold"
+    if behind_s < 0.0:
+        return "hold"
+    return "late" if behind_s > late_s else "go"
 
 
 def settled(chain: Sequence[PlanCommit | None], safe_distance_m: float) -> bool:

@@ -96,7 +96,7 @@ from agent import keys
 from agent.bus import Bus, BusConfig, BusError, Mailbox, new_instance_id
 from agent.clock import MissionClock
 from agent.config import Mission
-from agent.departure import HOLD_MAX_S, is_departure_epoch, settled
+from agent.departure import HOLD_MAX_S, Hold, hold_decision, is_departure_epoch, settled
 from agent.epoch import (
     Action,
     Adopt,
@@ -966,7 +966,7 @@ class Agent:
                        and not self._discarded)
                 if due and (all_in or waited) and until_start_s <= 0.0:
                     assert rnd.own is not None
-                    hold = "go" if self._departed else self._departure_hold(rnd, departing)
+                    hold: Hold = "go" if self._departed else self._departure_hold(rnd, departing)
                     if hold == "late":
                         self._force_replan = True  # its schedule is behind it: from the hover
                     elif hold == "go":
@@ -1010,20 +1010,14 @@ class Agent:
         chain = [commits.get(u) for u in rnd.higher] + ([rnd.own] if with_own else [])
         return settled(chain, self.mission.scene.safe_distance_m)
 
-    def _departure_hold(self, rnd: PlanningRound, settle: bool) -> str:
-        """Whether a UAV not yet sent on its way may upload now: "go"; "hold" while (``settle``)
-        its commit does not join the settled prefix, or its plan's (waited) departure is still
-        ahead; "late" when the plan's schedule is behind the hovering vehicle (plan again
-        first). Past the hold's deadline ``settle`` is off but lateness still counts: a plan
-        made 60 s earlier, uploaded as it was, put nine UAVs 370-420 m behind their plans."""
+    def _departure_hold(self, rnd: PlanningRound, settle: bool) -> Hold:
+        """:func:`agent.departure.hold_decision` for the own commit, now (``settle``: within a
+        departure's hold)."""
         own = rnd.own
         assert own is not None
-        if settle and not self._settled(rnd, with_own=True):
-            return "hold"
+        joins = not settle or self._settled(rnd, with_own=True)
         behind_s = self._plan_now() - (own.depart_s - self._spin_up_s())
-        if behind_s < 0.0:
-            return "hold"
-        return "late" if behind_s > _HOLD_LATE_S * self.clock.speedup else "go"
+        return hold_decision(settle, joins, behind_s, _HOLD_LATE_S * self.clock.speedup)
 
     async def _link_back(self) -> bool:
         """Wait while the vehicle link is down; True when it was down.

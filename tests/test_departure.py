@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from agent.departure import is_departure_epoch, settled
+from agent.departure import hold_decision, is_departure_epoch, settled
 from agent.messages import EpochAnnounce, MemberSnapshot, PlanCommit
 
 D_S = 20.0
@@ -51,3 +51,17 @@ def test_the_wait_at_the_start_counts() -> None:
     gone = _commit("uav2", 1, [(100.0, 10.0), (100.0, 300.0)], depart_s=30.0)
     late = _commit("uav1", 0, [(0.0, 0.0), (500.0, 0.0)], depart_s=60.0)  # passes after it left
     assert settled([late, gone], D_S)
+
+
+def test_a_hold_waits_for_the_chain_and_the_departure_and_a_stale_plan_is_planned_again(
+) -> None:
+    # Within the hold: the prefix must settle first, then the plan's departure must come.
+    assert hold_decision(True, False, 3.0, 0.5) == "hold"
+    assert hold_decision(True, True, -1.0, 0.5) == "hold"
+    assert hold_decision(True, True, 0.2, 0.5) == "go"
+    assert hold_decision(True, True, 0.8, 0.5) == "late"
+    # Past the deadline the chain no longer counts, but a schedule 60 s behind the hovering
+    # vehicle is still not flown as it is.
+    assert hold_decision(False, False, 0.2, 0.5) == "go"
+    assert hold_decision(False, False, 60.0, 0.5) == "late"
+    assert hold_decision(False, False, -2.0, 0.5) == "hold"
