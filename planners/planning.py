@@ -64,6 +64,7 @@ __all__ = [
     "clear_wait",
     "flyable",
     "initial_swarm",
+    "kept_separation_m",
     "know_pso",
     "merge_short_legs",
     "plan_fleet",
@@ -317,8 +318,9 @@ def plan_own(
     ``may_wait`` lets a UAV that hovers at its start wait there (a later ``depart_s``, up to
     ``params.max_wait_s``) instead of detouring round peers that pass first
     (:func:`clear_wait`): of the plan without a wait and the plan after the shortest wait that
-    clears its peer-free path, the flyable one, else the one that arrives first (the waiting
-    one unless the other is ``WAIT_PREFERENCE_S`` earlier).
+    clears its peer-free path, the flyable one, then the one that keeps more of the
+    separation margin (:func:`kept_separation_m`), else the one that arrives first (the
+    waiting one unless the other is ``WAIT_PREFERENCE_S`` earlier).
     Without it, 20 UAVs leaving a grid at once into two channels looped up to 300 m to fall
     in line.
     """
@@ -338,7 +340,7 @@ def plan_own(
         later = _plan_fixed(scene, replace(task, depart_s=task.depart_s + wait_s), channel,
                             others, params, np.random.default_rng([seed, 2]), optimiser, hints)
         if later[0] is not None and (
-                now[0] is None or _waits_better(later[0], now[0], task, params)):
+                now[0] is None or _waits_better(later[0], now[0], task, others, scene, params)):
             now = later
     return PlanResult(task.uav_id, now[0], now[1], time.perf_counter() - t0)
 
@@ -348,13 +350,37 @@ def _arrival_s(traj: Trajectory) -> float:
 
 
 def _waits_better(later: Trajectory, now: Trajectory, task: UavTask,
-                  params: PlannerParams) -> bool:
-    """The waiting plan over the one without a wait: it is flyable and the other is not, or
-    both are (or neither is) and it arrives at most ``WAIT_PREFERENCE_S`` later."""
-    fly_later, fly_now = flyable(later, task, params), flyable(now, task, params)
-    if fly_later != fly_now:
-        return fly_later
+                  others: Sequence[Trajectory], scene: Scene, params: PlannerParams) -> bool:
+    """The waiting plan over the one without a wait: it is better by (flyable, whole metres
+    of separation kept up to d_s plus half the margin), or as good and arrives at most
+    ``WAIT_PREFERENCE_S`` later.
+
+    The separation counts: at 20 UAVs a UAV took the lane 20.1 m behind a peer (flown:
+    20.15 m) rather than wait 18 s for 23 m, because that arrived 18 s sooner.
+    """
+    def rank(traj: Trajectory) -> tuple[bool, float]:
+        return flyable(traj, task, params), math.floor(kept_separation_m(traj, others, scene,
+                                                                         params))
+
+    if rank(later) != rank(now):
+        return rank(later) > rank(now)
     return _arrival_s(later) <= _arrival_s(now) + WAIT_PREFERENCE_S
+
+
+def kept_separation_m(traj: Trajectory, others: Sequence[Trajectory], scene: Scene,
+                      params: PlannerParams) -> float:
+    """The smallest distance [m] from ``traj`` to any other trajectory, capped at d_s plus
+    half the separation margin: beyond it a plan keeps all it needs (the other half is for
+    the vehicles' tracking error; the agent replans when a higher-priority plan comes
+    closer)."""
+    enough = scene.safe_distance_m + 0.5 * params.separation_margin_m
+    peers = [o for o in others if o.uav_id != traj.uav_id]
+    if not peers:
+        return enough
+    stacked = stack_timed([(o.waypoints, o.times()) for o in peers],
+                          until_s=[o.until_s for o in peers])
+    near = min_distance_timed_batch(traj.waypoints[None], traj.times()[None], stacked)
+    return min(enough, float(near.min()))
 
 
 def clear_wait(free: Trajectory, others: Sequence[Trajectory], clearance_m: float,

@@ -3,14 +3,24 @@
 from __future__ import annotations
 
 import dataclasses
+import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from agent.config import load_mission
 from planners.params import PlannerParams
-from planners.planning import WAIT_PREFERENCE_S, build_cost, clear_wait, plan_fleet, plan_own
+from planners.planning import (
+    WAIT_PREFERENCE_S,
+    build_cost,
+    clear_wait,
+    kept_separation_m,
+    plan_fleet,
+    plan_own,
+)
 from planners.safety import check_trajectory, min_separation
 from planners.scene import Channel, Geofence, Scene, Threat, Trajectory, UavTask
 from planners.shortest import shortest_around_circle
@@ -247,3 +257,28 @@ def test_clear_wait_is_the_first_wait_that_clears_a_passing_peer() -> None:
     parked = Trajectory("uav3", np.array([[500.0, 15.0, 30.0]] * 2), 10.0)
     assert clear_wait(free, [parked], 21.0, 30.0) == 0.0
     assert clear_wait(free, [], 21.0, 30.0) == 0.0
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_hovering_uav_waits_for_a_gap_rather_than_take_the_lane_within_the_margin(
+    seed: int,
+) -> None:
+    """Recorded at 20 UAVs (tests/data/swarm20-departure.json): planned without a wait, uav6
+    takes the lane 20.1 m behind uav1 (flown 20.15 m, d_s 20 m) because that arrives 18 s
+    sooner; the waiting plan keeps more of the separation margin and is taken."""
+    mission = load_mission(Path(__file__).parent.parent / "mission_configs" / "swarm-20.yaml")
+    scene, params = mission.scene, mission.planner
+    data = json.loads((Path(__file__).parent / "data" / "swarm20-departure.json").read_text())
+    higher = [Trajectory(c["uav"], np.array(c["waypoints_enu"]), c["speed_m_s"], c["depart_s"])
+              for c in data["higher"]]
+    t = data["task"]
+    task = UavTask(t["uav"], tuple(t["start"]), tuple(t["target"]), depart_s=t["depart_s"])
+    channel = scene.channel(t["channel"])
+    hurried = plan_own(scene, task, channel, higher, params, seed)
+    waited = plan_own(scene, task, channel, higher, params, seed, may_wait=True)
+    assert hurried.trajectory is not None and waited.trajectory is not None
+    assert kept_separation_m(hurried.trajectory, higher, scene, params) < 21.0
+    assert waited.trajectory.depart_s > task.depart_s + 5.0
+    kept = kept_separation_m(waited.trajectory, higher, scene, params)
+    assert kept >= kept_separation_m(hurried.trajectory, higher, scene, params) + 2.0
+    assert not check_trajectory(scene, waited.trajectory, channel, higher)
