@@ -362,8 +362,9 @@ def _waits_better(later: Trajectory, now: Trajectory, task: UavTask,
         return flyable(traj, task, params), math.floor(kept_separation_m(traj, others, scene,
                                                                          params))
 
-    if rank(later) != rank(now):
-        return rank(later) > rank(now)
+    waiting, hurrying = rank(later), rank(now)
+    if waiting != hurrying:
+        return waiting > hurrying
     return _arrival_s(later) <= _arrival_s(now) + WAIT_PREFERENCE_S
 
 
