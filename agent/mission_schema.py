@@ -33,7 +33,13 @@ __all__ = [
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
-Vec2 = tuple[Finite, Finite]
+MAX_EXTENT_M = 100_000.0
+"""How far from the origin a mission may reach [m]: a multirotor mission is kilometres wide,
+and the local ENU plane is a flat-earth approximation. Farther coordinates (1e300 m) used to
+overflow the geometry checks instead of being refused."""
+Coordinate = Annotated[float, Field(ge=-MAX_EXTENT_M, le=MAX_EXTENT_M, allow_inf_nan=False)]
+Extent = Annotated[float, Field(gt=0, le=MAX_EXTENT_M, allow_inf_nan=False)]
+Vec2 = tuple[Coordinate, Coordinate]
 """A horizontal point [east, north] in metres from the origin."""
 
 MissionName = Annotated[
@@ -73,7 +79,7 @@ class ThreatSpec(_Strict):
 
     name: ItemName
     center: Annotated[Vec2, Field(description="Centre [east, north] [m].")]
-    radius_m: Annotated[Positive, Field(description="Keep-out radius [m].")]
+    radius_m: Annotated[Extent, Field(description="Keep-out radius [m].")]
     value: Annotated[
         Positive, Field(description="Threat value; the value of its generated channels.")
     ] = 1.0
@@ -99,7 +105,7 @@ class AreaSpec(_Strict):
     """A circular area: where the fleet starts, or where its target slots are laid out."""
 
     center: Annotated[Vec2, Field(description="Centre [east, north] [m].")]
-    radius_m: Annotated[Positive, Field(description="Radius [m].")]
+    radius_m: Annotated[Extent, Field(description="Radius [m].")]
 
 
 class GeofenceSpec(_Strict):
