@@ -47,12 +47,11 @@ from planners.geometry import (
     min_distance_timed_batch,
     point_in_polygon,
     polyline_times,
-    stack_timed,
 )
 from planners.params import PlannerParams
 from planners.polish import polish, redistribute, snap_to_circles
 from planners.pso import optimise
-from planners.safety import Violation, check_trajectory
+from planners.safety import Violation, check_trajectory, stack_trajectories
 from planners.scene import Channel, Scene, Trajectory, UavTask
 
 __all__ = [
@@ -112,8 +111,7 @@ def build_cost(
     peers = [o for o in others if o.uav_id != task.uav_id]
     if relevance_m is not None and peers:
         noms = _nominals(task, channel)
-        stacked = stack_timed([(o.waypoints, o.times()) for o in peers],
-                              until_s=[o.until_s for o in peers])
+        stacked = stack_trajectories(peers)
         paths = np.stack([np.column_stack((q, np.full(len(q), scene.cruise_altitude_m)))
                           for q in noms])
         times = polyline_times(np.stack(noms), scene.speed_m_s, task.depart_s)
@@ -127,15 +125,14 @@ def build_cost(
         threat_centers=np.array([t.center for t in scene.threats], dtype=np.float64).reshape(-1, 2),
         threat_radii_m=np.array([t.radius_m + params.threat_margin_m for t in scene.threats]),
         fence=np.array(fence, dtype=np.float64) if len(fence) >= 3 else None,
-        peers=stack_timed([(o.waypoints, o.times()) for o in peers],
-                          until_s=[o.until_s for o in peers]),
+        peers=stack_trajectories(peers),
         separation_m=scene.safe_distance_m + params.separation_margin_m,
         altitude_m=scene.cruise_altitude_m,
         speed_m_s=scene.speed_m_s,
         depart_s=task.depart_s,
         weight=params.penalty_weight,
         corner_accel_m_s2=params.corner_accel_m_s2,
-        start_velocity=None if task.velocity is None else np.array(task.velocity, dtype=float),
+        start_velocity=_start_velocity(task),
     )
 
 
@@ -378,9 +375,8 @@ def kept_separation_m(traj: Trajectory, others: Sequence[Trajectory], scene: Sce
     peers = [o for o in others if o.uav_id != traj.uav_id]
     if not peers:
         return enough
-    stacked = stack_timed([(o.waypoints, o.times()) for o in peers],
-                          until_s=[o.until_s for o in peers])
-    near = min_distance_timed_batch(traj.waypoints[None], traj.times()[None], stacked)
+    near = min_distance_timed_batch(traj.waypoints[None], traj.times()[None],
+                                    stack_trajectories(peers))
     return min(enough, float(near.min()))
 
 
@@ -398,8 +394,7 @@ def clear_wait(free: Trajectory, others: Sequence[Trajectory], clearance_m: floa
     if not peers:
         return 0.0
     waits = np.arange(0.0, max_wait_s + 1e-9, step_s)
-    stacked = stack_timed([(o.waypoints, o.times()) for o in peers],
-                          until_s=[o.until_s for o in peers])
+    stacked = stack_trajectories(peers)
     paths = np.broadcast_to(free.waypoints, (len(waits), *free.waypoints.shape))
     times = free.times()[None, :] + waits[:, None]
     short = np.maximum(clearance_m - min_distance_timed_batch(paths, times, stacked), 0.0)
@@ -465,9 +460,12 @@ def _plan_fixed(
 def flyable(traj: Trajectory, task: UavTask, params: PlannerParams) -> bool:
     """Whether the vehicle flies ``traj`` on time: no turn sharper than
     :data:`planners.cornering.MAX_TURN_DEG` (:mod:`planners.cornering`)."""
-    velocity = None if task.velocity is None else np.array(task.velocity, dtype=np.float64)
-    return float(turn_excess_m(traj.waypoints[:, :2], velocity, traj.speed_m_s,
+    return float(turn_excess_m(traj.waypoints[:, :2], _start_velocity(task), traj.speed_m_s,
                                params.corner_accel_m_s2)) <= 1e-6
+
+
+def _start_velocity(task: UavTask) -> FloatArray | None:
+    return None if task.velocity is None else np.array(task.velocity, dtype=np.float64)
 
 
 def _unavoidable(

@@ -15,6 +15,7 @@ from typing import Literal
 import numpy as np
 
 from planners.geometry import (
+    TimedPolylines,
     min_distance_timed,
     min_distance_timed_batch,
     polyline_crosses_segment,
@@ -24,7 +25,8 @@ from planners.geometry import (
 )
 from planners.scene import Channel, Scene, Trajectory
 
-__all__ = ["Violation", "ViolationKind", "check_trajectory", "min_separation"]
+__all__ = ["Violation", "ViolationKind", "check_trajectory", "min_separation",
+           "stack_trajectories"]
 
 ViolationKind = Literal["gate", "threat", "geofence", "altitude", "separation"]
 
@@ -36,6 +38,13 @@ class Violation:
     kind: ViolationKind
     detail: str
     """Human text: which threat or peer, and by how much [m]."""
+
+
+def stack_trajectories(trajectories: Sequence[Trajectory]) -> TimedPolylines:
+    """The trajectories (waypoints, times and time limits) as one batch for
+    :func:`planners.geometry.min_distance_timed_batch`."""
+    return stack_timed([(o.waypoints, o.times()) for o in trajectories],
+                       until_s=[o.until_s for o in trajectories])
 
 
 def min_separation(a: Trajectory, b: Trajectory) -> tuple[float, float]:
