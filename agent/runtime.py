@@ -1047,16 +1047,16 @@ class Agent:
         now = self._plan_now()
         vs = self._vehicle.state if self._vehicle is not None else None
         v = self._velocity_enu(vs) if vs is not None else (0.0, 0.0, 0.0)
+        moving = math.hypot(v[0], v[1]) > 1.0
         if now < 0.0:
             start, depart_s = decision.positions[self.me], 0.0
-            moving = decision.airborne.get(self.me, False) and self._speed_m_s() > 1.0
+            moving = moving and decision.airborne.get(self.me, False)
         else:
             ahead_s = self._replan_ahead_s()
             snap = self._snapshot(self.me, ahead_s)
             assert snap is not None
             start = (snap.position_enu[0], snap.position_enu[1])
             depart_s = now + ahead_s * self.clock.speedup
-            moving = self._speed_m_s() > 1.0
         if not moving:
             depart_s += self._spin_up_s()
         return start, depart_s + self._climb_s(), (v[0], v[1]) if moving else None
