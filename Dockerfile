@@ -13,6 +13,9 @@ ENV PIP_DISABLE_PIP_VERSION_CHECK=1 \
     PIP_NO_CACHE_DIR=1
 WORKDIR /src
 COPY pyproject.toml README.md ./
+# The lock's versions (exported by `make lock`), for every dependency and the build backend.
+COPY requirements/constraints.txt requirements/constraints.txt
+ENV PIP_CONSTRAINT=/src/requirements/constraints.txt
 COPY agent/ agent/
 COPY planners/ planners/
 COPY sitl/ sitl/

@@ -3,11 +3,13 @@
 # fresh virtual environment, and run the installed CLI from outside the source tree.
 #   bash deploy/check-package.sh            # PYTHON=python3.11 to choose the interpreter
 # Needs `build` (in the test extra) and the package registry (or a warm pip cache) for the
-# dependencies. Exits non-zero on the first failure.
+# dependencies, at the lock's versions (requirements/constraints.txt). Exits non-zero on the first failure.
 set -euo pipefail
 repo="$(cd "$(dirname "$0")/.." && pwd)"
 python="${PYTHON:-python3}"
 work="$(mktemp -d)"
+# The lock's versions for every dependency and for the isolated builds' backend, as the image.
+export PIP_CONSTRAINT="$repo/requirements/constraints.txt"
 trap 'rm -rf "$work"' EXIT
 
 step() { printf '== %s\n' "$*"; }

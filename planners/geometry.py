@@ -100,7 +100,8 @@ def polyline_times(paths: ArrayLike, speed_m_s: float, depart_s: float) -> Float
     p = _arr(paths)
     seg = np.linalg.norm(np.diff(p, axis=-2), axis=-1)
     zero = np.zeros((*seg.shape[:-1], 1))
-    return depart_s + np.concatenate((zero, np.cumsum(seg, axis=-1)), axis=-1) / speed_m_s
+    elapsed = np.concatenate((zero, np.cumsum(seg, axis=-1)), axis=-1) / speed_m_s
+    return np.asarray(depart_s + elapsed)
 
 
 def segments_intersect(

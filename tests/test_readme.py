@@ -97,7 +97,12 @@ def test_the_make_targets_do_what_the_readme_says() -> None:
     demo = targets["demo"]
     assert "swarmplan sim mission_configs/paper-4uav.yaml" in demo
     assert "--png out/sim.png" in demo
-    assert "-m venv" in targets["$(STAMP)"]  # both depend on the stamp that builds .venv
+    # both depend on the stamp: .venv from the hash-pinned uv, then the lock's exact set
+    assert "-m venv" in targets["$(UV)"] and "--require-hashes" in targets["$(UV)"]
+    assert "sync --quiet --locked" in targets["$(STAMP)"]
+    lint_line = next(line for line in (ROOT / "Makefile").read_text().splitlines()
+                     if line.startswith("lint:"))
+    assert "check-lock" in lint_line  # a stale lock or constraints file fails lint
     test_line = next(line for line in (ROOT / "Makefile").read_text().splitlines()
                      if line.startswith("test:"))
     assert "$(STAMP)" in test_line and "lint" in test_line
@@ -165,6 +170,7 @@ def _copy_repository(dest: Path) -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.extended  # a fresh venv and three commands; CI runs it
 def test_try_it_by_hand_in_a_fresh_virtual_environment(tmp_path: Path) -> None:
     text = README.read_text()
     setup = command_lines(block_after(text, SETUP_MARK))
