@@ -5,6 +5,10 @@ two of them share this 2-core machine without slowing each other much: a module 
 flights, the first test that asks for one starts them all in the background (at most
 ``SWARMPLAN_PARALLEL_FLIGHTS``, default 2, at once), and each test takes its own result. A test
 that is rerun (``pytest.mark.flaky``) flies again on its own, so a rerun is never a replay.
+
+A rerun never hides a safety failure: every flight, first or rerun, is judged on its ground
+truth as it lands (:func:`check_safety`), and a flight that came within d_s or entered a threat
+raises :class:`SafetyViolation`, which :data:`RERUN_UNLESS_UNSAFE` does not rerun.
 """
 
 from __future__ import annotations
@@ -24,7 +28,37 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 
-__all__ = ["Flight", "FlightResult", "Flights", "module_flights", "run_sim"]
+__all__ = [
+    "RERUN_UNLESS_UNSAFE",
+    "Flight",
+    "FlightResult",
+    "Flights",
+    "SafetyViolation",
+    "check_safety",
+    "module_flights",
+    "run_sim",
+]
+
+
+class SafetyViolation(AssertionError):
+    """A flight broke d_s or entered a threat on its ground truth: never rerun, always a fail."""
+
+
+RERUN_UNLESS_UNSAFE = pytest.mark.flaky(reruns=1, rerun_except=[SafetyViolation])
+"""One rerun for a whole-swarm flight on a shared 2-core machine (a UAV late to its target),
+never for a :class:`SafetyViolation`."""
+
+
+def check_safety(report: dict[str, Any], where: str) -> None:
+    """Raise :class:`SafetyViolation` when the report's ground truth broke d_s (ghosts
+    included) or entered a threat."""
+    s = report["summary"]
+    if s["min_separation_m"] is not None and s["min_separation_m"] < s["safe_distance_m"]:
+        raise SafetyViolation(
+            f"{where}: flown separation {s['min_separation_m']} m < d_s {s['safe_distance_m']} m "
+            f"({s.get('min_separation_uavs')} at t = {s.get('min_separation_t_s')} s)")
+    if s["threat_samples"]:
+        raise SafetyViolation(f"{where}: {s['threat_samples']} track samples inside a threat")
 
 
 @dataclass(frozen=True)
@@ -35,6 +69,8 @@ class Flight:
     args: tuple[str, ...] = ()
     speedup: float = 5.0
     duration_s: float = 120.0
+    safe: bool = True
+    """Whether the flight must keep d_s and stay out of the threats (:func:`check_safety`)."""
 
 
 @dataclass(frozen=True)
@@ -61,7 +97,10 @@ def run_sim(flight: Flight, folder: Path) -> FlightResult:
     assert report.exists(), output
     rows = track.read_text().splitlines()
     assert rows[0] == "t_s,uav,lat,lon,alt_m" and len(rows) > 100, output
-    return FlightResult(proc.returncode, json.loads(report.read_text()), output, folder)
+    result = FlightResult(proc.returncode, json.loads(report.read_text()), output, folder)
+    if flight.safe:
+        check_safety(result.report, f"{folder.name} ({' '.join(flight.args)})")
+    return result
 
 
 class Flights:

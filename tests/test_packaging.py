@@ -17,6 +17,7 @@ REPO = Path(__file__).resolve().parent.parent
 
 
 @pytest.mark.slow
+@pytest.mark.extended  # sdist, wheel and a fresh venv; CI runs it
 def test_wheel_installs_into_a_fresh_venv_and_runs() -> None:
     if importlib.util.find_spec("build") is None:
         pytest.skip("the `build` package is not installed (it is in the test extra)")

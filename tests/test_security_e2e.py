@@ -42,6 +42,7 @@ from agent.certs import create_pki
 from agent.config import Mission, load_mission
 from agent.keys import Topic
 from agent.messages import EpochAnnounce, Go, MemberSnapshot, PlanCommit, State, Status, encode
+from tests.flights import RERUN_UNLESS_UNSAFE, SafetyViolation
 from tests.tls_fleet import TlsFleet, events, free_port, processes, start_uav, tls_endpoint
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -175,8 +176,10 @@ def closest_approach(tmp: Path, mission: Mission) -> tuple[float, tuple[float, f
     return math.dist(tracks[0][t], tracks[1][t]), tracks[0][t], tracks[1][t]
 
 
-# A whole flight on a shared 2-core machine, like tests/test_sim_e2e.py: one rerun.
-@pytest.mark.flaky(reruns=1)
+# A whole flight on a shared 2-core machine, like tests/test_sim_e2e.py: one rerun, never for
+# a safety failure.
+@RERUN_UNLESS_UNSAFE
+@pytest.mark.extended  # a whole TLS flight; CI runs it
 async def test_rogues_change_no_plan_of_a_tls_swarm(tmp_path: Path) -> None:
     mission = load_mission(MISSION_PATH)
     fleet = TlsFleet.create(tmp_path / "pki", [u.id for u in mission.fleet])
@@ -248,7 +251,8 @@ async def test_rogues_change_no_plan_of_a_tls_swarm(tmp_path: Path) -> None:
     # (Before target slots were 2.25 d_s apart this failed every run at the slots, 30 m
     # apart then: 10.4-17.9 m, a vehicle ending 13 m past its slot.)
     d_m, at1, at2 = closest_approach(tmp_path, mission)
-    assert d_m >= mission.scene.safe_distance_m, (d_m, at1, at2)
+    if d_m < mission.scene.safe_distance_m:
+        raise SafetyViolation(f"flown separation {d_m:.2f} m < d_s at {at1}, {at2}")
     for uav, target in targets.items():
         assert math.dist(final_position(tmp_path / f"track-{uav}.csv", mission), target) < 6.0
 

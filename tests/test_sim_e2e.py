@@ -16,17 +16,16 @@ import pymap3d
 import pytest
 
 from agent.config import load_mission
-from tests.flights import Flight, FlightResult
+from tests.flights import RERUN_UNLESS_UNSAFE, Flight, FlightResult
 
 ROOT = Path(__file__).resolve().parent.parent
 MISSION = ROOT / "mission_configs" / "paper-4uav.yaml"
 
 pytestmark = [
     pytest.mark.slow,
-    # A whole-swarm flight on a shared 2-core machine: about one run in ten still fails one of
-    # its checks (flown separation a metre under d_s behind a ghost, the end-of-run race of
-    # sim's target check); reported on issue 4. One rerun, shown as R in the output.
-    pytest.mark.flaky(reruns=1),
+    # A whole-swarm flight on a shared 2-core machine: one rerun (shown as R) for a UAV late
+    # to its target, never for a broken d_s or a threat entered (tests.flights.check_safety).
+    RERUN_UNLESS_UNSAFE,
     pytest.mark.skipif(not MISSION.exists(), reason="mission_configs/paper-4uav.yaml missing"),
 ]
 
@@ -93,6 +92,7 @@ def test_kill_agent_mid_flight_survivors_replan_around_the_ghost(flight: FlightR
     assert all(r["total_s"] is not None for r in replans), replans
 
 
+@pytest.mark.extended  # a whole flight; CI runs it
 def test_kill_uav_survivors_replan(flight: FlightResult) -> None:
     code, rep, out = flight.code, flight.report, flight.output
     assert code == 0, out
@@ -109,6 +109,7 @@ def test_join_mid_flight(flight: FlightResult) -> None:
     assert_safe_and_arrived(rep, out)
 
 
+@pytest.mark.extended  # a whole flight; CI runs it
 def test_freeze_and_thaw_rejoins_cleanly(flight: FlightResult) -> None:
     """The frozen agent's autopilot flies on; the others ghost it. Thawed, it is rank 0 again:
     it must not replan from its stale pre-freeze telemetry, and its new plan keeps d_s from

@@ -16,7 +16,7 @@ from typing import Any
 import pytest
 
 from agent.sim_hostile import EXPECTED_DROPS
-from tests.flights import Flight, FlightResult
+from tests.flights import RERUN_UNLESS_UNSAFE, Flight, FlightResult
 from tests.test_sim_e2e import ROOT, assert_safe_and_arrived
 
 DATA = ROOT / "tests" / "data"
@@ -24,8 +24,9 @@ DATA = ROOT / "tests" / "data"
 
 pytestmark = [
     pytest.mark.slow,
-    # A whole-swarm flight on a shared 2-core machine (see tests/test_sim_e2e.py): one rerun.
-    pytest.mark.flaky(reruns=1),
+    # A whole-swarm flight on a shared 2-core machine (see tests/test_sim_e2e.py): one rerun,
+    # never for a safety failure.
+    RERUN_UNLESS_UNSAFE,
 ]
 
 Event = dict[str, Any]
@@ -84,6 +85,7 @@ def test_two_lost_at_once_then_the_announcer_mid_round_and_a_refused_upload(
           f"{rep['summary']['min_separation_uavs']}, {rep['summary']['wall_s']} s wall")
 
 
+@pytest.mark.extended  # a whole flight; CI runs it
 def test_upload_timeout_vehicle_link_loss_and_hostile_messages(flight: FlightResult) -> None:
     """uav2's vehicle leaves its next upload unanswered (at the replan after uav1's agent is
     killed); uav3's vehicle link goes silent for 4 s mid-flight and comes back; meanwhile a

@@ -39,6 +39,7 @@ from agent.sim_report import (
     read_track_rows,
     tracks_enu,
 )
+from tests.flights import RERUN_UNLESS_UNSAFE, check_safety
 
 ROOT = Path(__file__).resolve().parent.parent
 MISSION = ROOT / "tests" / "data" / "faults-3uav.yaml"
@@ -58,8 +59,9 @@ SETTLED_M = 0.3
 
 pytestmark = [
     pytest.mark.slow,
-    # A whole-swarm flight on a shared 2-core machine, like tests/test_sim_e2e.py.
-    pytest.mark.flaky(reruns=1),
+    # A whole-swarm flight on a shared 2-core machine, like tests/test_sim_e2e.py: one rerun,
+    # never for a safety failure.
+    RERUN_UNLESS_UNSAFE,
 ]
 
 
@@ -195,6 +197,7 @@ def _digests_by_round(
     return out
 
 
+@pytest.mark.extended  # a whole flight in network namespaces; CI runs it
 def test_partition_each_side_flies_safely_and_the_swarm_merges_again(
     net: Net, tmp_path: Path
 ) -> None:
@@ -246,8 +249,7 @@ def test_partition_each_side_flies_safely_and_the_swarm_merges_again(
     s = report["summary"]
     logs = f"logs in {tmp_path}"
     # Ground truth: nobody came closer than d_s to anybody, across the cut too; no threat.
-    assert s["min_separation_m"] >= s["safe_distance_m"], (s["problems"], logs)
-    assert s["threat_samples"] == 0, (s["problems"], logs)
+    check_safety(report, logs)
     assert all(report["uavs"][u]["reached_target"] for u in uavs), (report["uavs"], logs)
 
     # The partition happened: the connected side lost uav3 (its Zenoh lease) and flew on in a
