@@ -42,7 +42,7 @@ USER 10001:10001
 WORKDIR /var/lib/swarmplan
 # Zenoh (tcp) and the MAVLink API link from PX4 (udp, 14540 + instance).
 EXPOSE 7447/tcp 14540/udp
-# Healthy while the agent's event loop keeps touching $SWARMPLAN_HEALTH_FILE (agent/sdnotify.py).
+# Healthy while the agent's event loop keeps touching $SWARMPLAN_HEALTH_FILE (agent/runtime/sdnotify.py).
 HEALTHCHECK --interval=15s --timeout=5s --start-period=60s --retries=3 \
-    CMD ["python", "-m", "agent.sdnotify", "--check", "--max-age", "30"]
+    CMD ["python", "-m", "agent.runtime.sdnotify", "--check", "--max-age", "30"]
 ENTRYPOINT ["swarmplan", "run"]

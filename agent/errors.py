@@ -1,8 +1,9 @@
 """The agent's error hierarchy: every failure the agent can act on has a name here.
 
-Callers catch by meaning, not by library: the MAVSDK adapter (``agent.vehicle``) translates
-MAVSDK's results into :class:`VehicleError` subclasses, so no module but the adapter needs to know
-MAVSDK's enums. Each error carries a short ``outcome`` string for logs and status reports.
+Callers catch by meaning, not by library: the MAVSDK adapter (``agent.autopilot.vehicle``)
+translates MAVSDK's results into :class:`VehicleError` subclasses, so no module but the adapter
+needs to know MAVSDK's enums. Each error carries a short ``outcome`` string for logs and status
+reports.
 """
 
 from __future__ import annotations

@@ -21,10 +21,10 @@ import threading
 import time
 from pathlib import Path
 
-from agent import keys
-from agent.bus import Bus, BusConfig, LivelinessChange
-from agent.keys import Topic
-from agent.messages import State, Status, encode
+from agent.swarm import keys
+from agent.swarm.bus import Bus, BusConfig, LivelinessChange
+from agent.swarm.keys import Topic
+from agent.swarm.messages import State, Status, encode
 
 MISSION = "bench-bus"
 REPO = Path(__file__).resolve().parents[1]

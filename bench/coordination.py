@@ -20,10 +20,10 @@ import sys
 import time
 from pathlib import Path
 
-from agent.bus import Bus, BusConfig
-from agent.coordination import Coordinator
-from agent.epoch import Adopt
-from agent.membership import MembershipEvent
+from agent.protocol.epoch import Adopt
+from agent.runtime.link import Coordinator
+from agent.swarm.bus import Bus, BusConfig
+from agent.swarm.membership import MembershipEvent
 from bench.bus import _ep, _port
 
 MISSION = "bench-coord"

@@ -29,7 +29,7 @@ from typing import Any
 
 import yaml
 
-from agent.sim_procs import ManagedProcess, PortPool, Supervisor
+from agent.sim.procs import ManagedProcess, PortPool, Supervisor
 from bench.procstat import summary, thread_cpu
 from bench.watch import ROOT, load_average
 

@@ -25,7 +25,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from agent.config import load_mission
+from agent.mission.config import load_mission
 from planners.framework import solve
 
 ROOT = Path(__file__).resolve().parent.parent

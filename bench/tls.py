@@ -25,12 +25,12 @@ from collections.abc import AsyncIterator, Callable
 from contextlib import AsyncExitStack, asynccontextmanager
 from pathlib import Path
 
-from agent import keys
-from agent.acl import render_json5, tls_acl_config, write_tls_acl_config
-from agent.bus import Bus, BusConfig, new_instance_id
-from agent.certs import create_pki
-from agent.keys import Topic
-from agent.messages import (
+from agent.swarm import keys
+from agent.swarm.acl import render_json5, tls_acl_config, write_tls_acl_config
+from agent.swarm.bus import Bus, BusConfig, new_instance_id
+from agent.swarm.certs import create_pki
+from agent.swarm.keys import Topic
+from agent.swarm.messages import (
     AllocationDigest,
     Decoder,
     EpochAnnounce,

@@ -15,7 +15,7 @@ import sys
 import time
 from typing import Any
 
-from agent.bus import BusConfig
+from agent.swarm.bus import BusConfig
 
 __all__ = ["main"]
 

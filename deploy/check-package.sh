@@ -28,7 +28,7 @@ need = {"deploy/swarmplan.service", "deploy/agent.env", "deploy/README.md",
         "deploy/restart-backoff.conf", "deploy/zenoh/peer-explicit.json5",
         "deploy/zenoh/router.json5", "deploy/zenoh/agent-via-router.json5",
         "deploy/zenoh/peer-tls.json5", "deploy/tls-credentials.conf",
-        "agent/cli.py", "agent/sdnotify.py", "planners/scene.py"}
+        "agent/cli/main.py", "agent/runtime/sdnotify.py", "planners/scene.py"}
 missing = need - names
 stray = sorted(n for n in names if n.startswith("tests/"))
 if missing or stray:
@@ -47,11 +47,11 @@ step "swarmplan --help"
 "$work/venv/bin/swarmplan" --help | grep -q install-service
 
 step "the image's HEALTHCHECK command, from the venv"
-if SWARMPLAN_HEALTH_FILE="$work/healthy" "$work/venv/bin/python" -m agent.sdnotify --check 2>/dev/null; then
+if SWARMPLAN_HEALTH_FILE="$work/healthy" "$work/venv/bin/python" -m agent.runtime.sdnotify --check 2>/dev/null; then
   echo "healthy without a health file"; exit 1
 fi
 touch "$work/healthy"
-SWARMPLAN_HEALTH_FILE="$work/healthy" "$work/venv/bin/python" -m agent.sdnotify --check
+SWARMPLAN_HEALTH_FILE="$work/healthy" "$work/venv/bin/python" -m agent.runtime.sdnotify --check
 
 step "swarmplan install-service from the wheel"
 "$work/venv/bin/swarmplan" install-service --root "$work/root" --systemd-version 252 >/dev/null

@@ -16,11 +16,11 @@ from pathlib import Path
 
 import pytest
 
-from agent import keys
-from agent.acl import fleet_acl, tls_acl_config, write_tls_acl_config
-from agent.bus import Bus, LivelinessChange, Subscription
-from agent.cli import main
-from agent.keys import Topic
+from agent.cli.main import main
+from agent.swarm import keys
+from agent.swarm.acl import fleet_acl, tls_acl_config, write_tls_acl_config
+from agent.swarm.bus import Bus, LivelinessChange, Subscription
+from agent.swarm.keys import Topic
 from tests.tls_fleet import TlsFleet, free_port
 
 MISSION = "acl-test"

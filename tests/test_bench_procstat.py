@@ -11,8 +11,8 @@ from pathlib import Path
 
 import yaml
 
-from agent.config import load_mission
-from agent.sim_faults import build_schedule, parse_fault
+from agent.mission.config import load_mission
+from agent.sim.faults import build_schedule, parse_fault
 from bench.idle import idle_mission
 from bench.procstat import (
     ProcSample,

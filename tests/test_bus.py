@@ -21,12 +21,19 @@ from typing import TypeVar
 
 import pytest
 
-from agent import keys
-from agent.bus import Bus, BusConfig, BusError, LivelinessChange, Subscription, new_instance_id
-from agent.keys import Topic
-from agent.membership import LiveSet, Membership, MembershipEvent, unseen_announcers
-from agent.messages import Decoder, State, Status, encode
-from agent.sim_procs import unused_port
+from agent.sim.procs import unused_port
+from agent.swarm import keys
+from agent.swarm.bus import (
+    Bus,
+    BusConfig,
+    BusError,
+    LivelinessChange,
+    Subscription,
+    new_instance_id,
+)
+from agent.swarm.keys import Topic
+from agent.swarm.membership import LiveSet, Membership, MembershipEvent, unseen_announcers
+from agent.swarm.messages import Decoder, State, Status, encode
 
 MISSION = "bus-test"
 LEASE_S = 0.5
@@ -184,8 +191,8 @@ async def test_membership_sees_joins_a_duplicate_and_a_closed_peer_at_once() -> 
 PEER_SCRIPT = textwrap.dedent(
     """
     import asyncio, sys
-    from agent.bus import Bus, BusConfig
-    from agent import keys
+    from agent.swarm.bus import Bus, BusConfig
+    from agent.swarm import keys
 
     async def main():
         listen, connect, lease = sys.argv[1], sys.argv[2], float(sys.argv[3])

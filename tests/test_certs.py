@@ -10,7 +10,7 @@ from cryptography import x509
 from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import NameOID
 
-from agent.cli import main
+from agent.cli.main import main
 
 
 def _mode(path: Path) -> int:

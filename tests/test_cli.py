@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from agent.cli import COMMANDS, build_parser, main
+from agent.cli.main import COMMANDS, build_parser, main
 
 
 def test_help_lists_every_contract_command(capsys: pytest.CaptureFixture[str]) -> None:

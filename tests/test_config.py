@@ -12,10 +12,10 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from agent.cli import main
-from agent.config import MissionError, load_mission, load_mission_spec, parse_mission
-from agent.mission_checks import GATE_TOLERANCE_M, generate_channels
-from agent.mission_schema import MissionSpec, json_schema
+from agent.cli.main import main
+from agent.mission.checks import GATE_TOLERANCE_M, generate_channels
+from agent.mission.config import MissionError, load_mission, load_mission_spec, parse_mission
+from agent.mission.schema import MissionSpec, json_schema
 
 ROOT = Path(__file__).resolve().parent.parent
 SHIPPED = sorted((ROOT / "mission_configs").glob("*.yaml"))

@@ -9,13 +9,13 @@ from pathlib import Path
 
 import pytest
 
-from agent import keys
-from agent.bus import LivelinessChange
-from agent.config import load_mission
-from agent.epoch import Adopt, Drop, EpochMachine
-from agent.keys import Topic
-from agent.membership import LiveSet
-from agent.messages import (
+from agent.mission.config import load_mission
+from agent.protocol.epoch import Adopt, Drop, EpochMachine
+from agent.swarm import keys
+from agent.swarm.bus import LivelinessChange
+from agent.swarm.keys import Topic
+from agent.swarm.membership import LiveSet
+from agent.swarm.messages import (
     MAX_MESSAGE_BYTES,
     Decoder,
     EpochAnnounce,

@@ -1,9 +1,10 @@
-"""agent.departure: which epochs are departures, and when a prefix of commits has settled."""
+"""agent.protocol.departure: which epochs are departures, and when a prefix of commits has
+settled."""
 
 from __future__ import annotations
 
-from agent.departure import hold_decision, is_departure_epoch, settled
-from agent.messages import EpochAnnounce, MemberSnapshot, PlanCommit
+from agent.protocol.departure import hold_decision, is_departure_epoch, settled
+from agent.swarm.messages import EpochAnnounce, MemberSnapshot, PlanCommit
 
 D_S = 20.0
 

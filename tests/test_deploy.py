@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from agent.cli import COMMANDS, build_parser, main
+from agent.cli.main import COMMANDS, build_parser, main
 
 REPO = Path(__file__).resolve().parent.parent
 DEPLOY = REPO / "deploy"

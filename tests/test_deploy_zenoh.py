@@ -1,7 +1,7 @@
 """The shipped Zenoh configs: valid for Zenoh 1.x, and the relay topology really relays.
 
 Each Zenoh node runs in its own process, opened from a shipped file with only the endpoints
-overridden to free loopback ports. (The agent's Zenoh module, agent/bus.py, is not merged yet;
+overridden to free loopback ports. (The agent's Zenoh module, agent/swarm/bus.py, is not merged yet;
 the nodes use zenoh directly inside the child processes, this module never imports it.)
 """
 
@@ -172,7 +172,7 @@ def test_shipped_configs_are_valid_zenoh_configs() -> None:
         "agent-via-router.json5",
     }
     assert confs["peer-explicit.json5"]["mode"] == "peer"
-    # peer-tls.json5 plus access control (agent/acl.py, tests/test_acl.py): the same links.
+    # peer-tls.json5 plus access control (agent/swarm/acl.py, tests/test_acl.py): the same links.
     for key in ("mode", "listen/endpoints", "connect/endpoints", "transport/link/tx/lease"):
         assert confs["peer-tls-acl.json5"][key] == confs["peer-tls.json5"][key], key
     assert confs["peer-tls.json5"]["mode"] == "peer"

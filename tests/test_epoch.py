@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pytest import approx
 
-from agent.epoch import (
+from agent.protocol.epoch import (
     Action,
     Adopt,
     AnnounceDue,
@@ -26,7 +26,7 @@ from agent.epoch import (
     beats,
     round_seed,
 )
-from agent.messages import (
+from agent.swarm.messages import (
     AllocationDigest,
     EpochAnnounce,
     MemberSnapshot,

@@ -9,12 +9,12 @@ import textwrap
 from collections.abc import Callable, Sequence
 from contextlib import AsyncExitStack
 
-from agent import keys
-from agent.bus import Bus
-from agent.coordination import Coordinator, give_go
-from agent.epoch import Adopt, Replan
-from agent.keys import Topic
-from agent.messages import Decoder, EpochAnnounce, PlanCommit, State, Status, encode
+from agent.protocol.epoch import Adopt, Replan
+from agent.runtime.link import Coordinator, give_go
+from agent.swarm import keys
+from agent.swarm.bus import Bus
+from agent.swarm.keys import Topic
+from agent.swarm.messages import Decoder, EpochAnnounce, PlanCommit, State, Status, encode
 from tests.test_bus import LEASE_S, config, endpoint, free_port, spawn_ready_peer
 
 MISSION = "coord-test"
@@ -141,8 +141,8 @@ async def test_agents_agree_ignore_stale_and_forged_messages_and_survive_announc
 FROZEN_AGENT = textwrap.dedent(
     """
     import asyncio, sys
-    from agent.bus import Bus, BusConfig
-    from agent.coordination import Coordinator, give_go
+    from agent.swarm.bus import Bus, BusConfig
+    from agent.runtime.link import Coordinator, give_go
     from tests.test_epoch_zenoh import MISSION, drive
 
     async def main():

@@ -15,10 +15,10 @@ from typing import Any
 import numpy as np
 import pytest
 
-from agent.cmd_plan import plan_document
-from agent.config import Mission, load_mission
-from agent.export_geojson import geojson_document
-from agent.export_qgc import MAV_CMD_DO_CHANGE_SPEED, MAV_CMD_NAV_WAYPOINT, write_qgc_plans
+from agent.cli.plan import plan_document
+from agent.export.geojson import geojson_document
+from agent.export.qgc import MAV_CMD_DO_CHANGE_SPEED, MAV_CMD_NAV_WAYPOINT, write_qgc_plans
+from agent.mission.config import Mission, load_mission
 from planners.scene import Trajectory
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -170,7 +170,7 @@ def test_png_is_drawn_and_not_blank(mission: Mission, doc: dict[str, Any],
     pytest.importorskip("matplotlib")
     from matplotlib import image
 
-    from agent.plot import closest_approach, draw_plan
+    from agent.export.plot import closest_approach, draw_plan
 
     out = tmp_path / "plan.png"
     draw_plan(mission, doc, out)

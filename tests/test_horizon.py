@@ -8,7 +8,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from agent.horizon import (
+from agent.protocol.horizon import (
     CommitLog,
     align_shift,
     close_at_departure,
@@ -21,8 +21,8 @@ from agent.horizon import (
     plan_conflicts,
     reaction_obstacles,
 )
-from agent.messages import PlanCommit
-from agent.round import commit_trajectory
+from agent.protocol.round import commit_trajectory
+from agent.swarm.messages import PlanCommit
 from planners.params import PlannerParams
 from planners.planning import plan_own
 from planners.safety import check_trajectory, min_separation

@@ -10,9 +10,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from agent import keys
-from agent.keys import Topic
-from agent.messages import (
+from agent.swarm import keys
+from agent.swarm.keys import Topic
+from agent.swarm.messages import (
     AllocationDigest,
     Decoder,
     EpochAnnounce,

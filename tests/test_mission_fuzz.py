@@ -21,8 +21,8 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from agent.config import MissionError, parse_mission
-from agent.mission_schema import MissionSpec
+from agent.mission.config import MissionError, parse_mission
+from agent.mission.schema import MissionSpec
 from tests.test_config import _paths  # every path to a value of a YAML document
 
 ROOT = Path(__file__).resolve().parents[1]

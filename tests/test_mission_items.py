@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from agent.mission_items import (
+from agent.autopilot.mission_items import (
     GeoPoint,
     as_transmitted,
     items_to_enu,

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from agent.config import MissionError, load_mission
-from agent.mission_load import load_mission_isolated
+from agent.mission.config import MissionError, load_mission
+from agent.mission.load import load_mission_isolated
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -34,9 +34,9 @@ def test_the_agent_process_never_imports_pydantic() -> None:
     """What ``swarmplan run`` imports before its event loop starts (CLI, runtime, the loader)."""
     code = (
         "import sys\n"
-        "import agent.cli, agent.runtime\n"
-        "agent.cli.build_parser()\n"
-        "from agent.mission_load import load_mission_isolated\n"
+        "import agent.cli.main, agent.runtime.agent\n"
+        "agent.cli.main.build_parser()\n"
+        "from agent.mission.load import load_mission_isolated\n"
         "load_mission_isolated('mission_configs/paper-4uav.yaml')\n"
         "print(sorted(m for m in sys.modules if m.split('.')[0] == 'pydantic'))\n"
     )

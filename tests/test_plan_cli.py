@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from agent.cli import main
+from agent.cli.main import main
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER2 = ROOT / "mission_configs" / "paper-2uav.yaml"

@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from agent.config import load_mission
+from agent.mission.config import load_mission
 from planners.params import PlannerParams
 from planners.planning import (
     WAIT_PREFERENCE_S,

@@ -19,8 +19,8 @@ from pathlib import Path
 
 import pytest
 
-from agent.cli import COMMANDS, build_parser
-from agent.config import load_mission, parse_mission
+from agent.cli.main import COMMANDS, build_parser
+from agent.mission.config import load_mission, parse_mission
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"

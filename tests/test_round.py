@@ -11,9 +11,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from agent.config import load_mission
-from agent.messages import EpochAnnounce, MemberSnapshot
-from agent.round import (
+from agent.mission.config import load_mission
+from agent.protocol.round import (
     allocate_around,
     clip_from,
     decide,
@@ -21,6 +20,7 @@ from agent.round import (
     member_targets,
     reach_after,
 )
+from agent.swarm.messages import EpochAnnounce, MemberSnapshot
 from planners.allocation import capacities, objective
 from planners.scene import Trajectory
 

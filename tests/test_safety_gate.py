@@ -9,10 +9,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from agent.autopilot.mission_items import GeoPoint, as_transmitted, trajectory_to_items
+from agent.autopilot.safety_gate import ApprovedMission, GateResult, UploadLimits, check_mission
 from agent.errors import UnsafeMission
-from agent.mission_items import GeoPoint, as_transmitted, trajectory_to_items
-from agent.round import clip_from
-from agent.safety_gate import ApprovedMission, GateResult, UploadLimits, check_mission
+from agent.protocol.round import clip_from
 from planners.scene import Channel, Geofence, Scene, Threat, Trajectory
 
 ORIGIN = GeoPoint(lat=47.397742, lon=8.545594, alt=488.0)

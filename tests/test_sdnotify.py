@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from agent.sdnotify import Notifier, health_file_fresh, main, watchdog_interval_s
+from agent.runtime.sdnotify import Notifier, health_file_fresh, main, watchdog_interval_s
 
 
 @dataclass

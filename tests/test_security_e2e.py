@@ -35,13 +35,21 @@ from typing import Any
 import pymap3d
 import pytest
 
-from agent import keys
-from agent.acl import write_tls_acl_config
-from agent.bus import Bus, BusConfig
-from agent.certs import create_pki
-from agent.config import Mission, load_mission
-from agent.keys import Topic
-from agent.messages import EpochAnnounce, Go, MemberSnapshot, PlanCommit, State, Status, encode
+from agent.mission.config import Mission, load_mission
+from agent.swarm import keys
+from agent.swarm.acl import write_tls_acl_config
+from agent.swarm.bus import Bus, BusConfig
+from agent.swarm.certs import create_pki
+from agent.swarm.keys import Topic
+from agent.swarm.messages import (
+    EpochAnnounce,
+    Go,
+    MemberSnapshot,
+    PlanCommit,
+    State,
+    Status,
+    encode,
+)
 from tests.flights import RERUN_UNLESS_UNSAFE, SafetyViolation
 from tests.tls_fleet import TlsFleet, events, free_port, processes, start_uav, tls_endpoint
 

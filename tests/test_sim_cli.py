@@ -12,9 +12,9 @@ from pathlib import Path
 
 import pytest
 
-from agent.cli import main
-from agent.sim import SimFailure, SimOptions, run_sim
-from agent.sim_mission import SimInputError, load_mission_view
+from agent.cli.main import main
+from agent.sim.mission import SimInputError, load_mission_view
+from agent.sim.orchestrator import SimFailure, SimOptions, run_sim
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -146,8 +146,8 @@ def test_a_dying_agent_fails_the_start_with_its_log_and_stops_the_rest(
 SIM_SCRIPT = """
 import os, sys
 from pathlib import Path
-from agent.sim import SimOptions, run_sim
-from agent.sim_mission import load_mission_view
+from agent.sim.orchestrator import SimOptions, run_sim
+from agent.sim.mission import load_mission_view
 e = os.environ
 o = SimOptions(mission_path=Path(e["SIM_MISSION"]), quiet=True, logs=Path(e["SIM_LOGS"]),
                report=Path(e["SIM_REPORT"]), python=e["SIM_PYTHON"])

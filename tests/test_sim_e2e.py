@@ -15,7 +15,7 @@ import numpy as np
 import pymap3d
 import pytest
 
-from agent.config import load_mission
+from agent.mission.config import load_mission
 from tests.flights import RERUN_UNLESS_UNSAFE, Flight, FlightResult
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from agent.sim_faults import (
+from agent.sim.faults import (
     FAULT_KINDS,
     Fault,
     FaultError,

@@ -15,7 +15,7 @@ from typing import Any
 
 import pytest
 
-from agent.sim_hostile import EXPECTED_DROPS
+from agent.sim.hostile import EXPECTED_DROPS
 from tests.flights import RERUN_UNLESS_UNSAFE, Flight, FlightResult
 from tests.test_sim_e2e import ROOT, assert_safe_and_arrived
 

@@ -10,26 +10,19 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import pytest
-
 ROOT = Path(__file__).resolve().parent.parent
 
-pytestmark = pytest.mark.skipif(
-    not (ROOT / "agent" / "bus.py").exists(), reason="agent.bus not merged yet"
-)
-
-
 async def test_the_go_arrives_on_the_missions_go_key() -> None:
-    bus_mod: Any = importlib.import_module("agent.bus")
-    keys: Any = importlib.import_module("agent.keys")
-    messages: Any = importlib.import_module("agent.messages")
+    bus_mod: Any = importlib.import_module("agent.swarm.bus")
+    keys: Any = importlib.import_module("agent.swarm.keys")
+    messages: Any = importlib.import_module("agent.swarm.messages")
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         endpoint = f"tcp/127.0.0.1:{s.getsockname()[1]}"
     async with bus_mod.Bus.open(bus_mod.BusConfig(listen=(endpoint,))) as bus:
         sub = bus.subscribe(keys.go("sim-test"))
         proc = subprocess.Popen(
-            [sys.executable, "-m", "agent.sim_go", "sim-test", "--connect", endpoint], cwd=ROOT
+            [sys.executable, "-m", "agent.sim.go", "sim-test", "--connect", endpoint], cwd=ROOT
         )
         try:
             async with asyncio.timeout(20.0):

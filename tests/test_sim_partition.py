@@ -8,7 +8,7 @@ the ground truth, the other side's included: they keep each other as ghosts), an
 comes back the swarm must merge again into one epoch with all members and equal digests.
 
 The harness starts the processes itself (``sim`` runs everything on one loopback) with the same
-command lines ``sim`` uses, under ``ip netns exec``, and judges the run with ``agent.sim_report``
+command lines ``sim`` uses, under ``ip netns exec``, and judges the run with ``agent.sim.report``
 exactly as ``sim`` does. Needs root and network namespaces; skipped with the reason otherwise.
 """
 
@@ -27,10 +27,10 @@ from typing import Any
 import pymap3d
 import pytest
 
-from agent.sim import uav_finished
-from agent.sim_mission import MissionView, load_mission_view
-from agent.sim_procs import Supervisor
-from agent.sim_report import (
+from agent.sim.mission import MissionView, load_mission_view
+from agent.sim.orchestrator import uav_finished
+from agent.sim.procs import Supervisor
+from agent.sim.report import (
     FaultRecord,
     UavFate,
     build_report,
@@ -254,7 +254,7 @@ def test_partition_each_side_flies_safely_and_the_swarm_merges_again(
 
     # The partition happened: the connected side lost uav3 (its Zenoh lease) and flew on in a
     # round without it; the cut-off side noticed its peers' silence (its Zenoh keeps their
-    # tokens until the link is back, so the agent reopens its session, agent.runtime._heal).
+    # tokens until the link is back, so the agent reopens its session, agent.runtime.agent._heal).
     # On the connected side Zenoh may stall all forwarding for ~10 s when it closes the dead
     # link at lease expiry (eclipse-zenoh/zenoh#2718): uav1 and uav2 can fall silent to each
     # other as well. Safety above holds either way.

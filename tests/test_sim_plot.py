@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agent.sim_mission import MissionView
-from agent.sim_plot import draw_sim
-from agent.sim_report import ThreatCircle, UavTrack
+from agent.sim.mission import MissionView
+from agent.sim.plot import draw_sim
+from agent.sim.report import ThreatCircle, UavTrack
 
 pytest.importorskip("matplotlib")
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from agent.sim_procs import PortPool, Supervisor
+from agent.sim.procs import PortPool, Supervisor
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -14,7 +14,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from agent.sim_report import (
+from agent.sim.report import (
     TRACK_HEADER,
     FaultRecord,
     ThreatCircle,

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from agent.sim_status import (
+from agent.sim.status import (
     EventTail,
     StatusBoard,
     StatusRenderer,

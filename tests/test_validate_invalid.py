@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from agent.cli import main
+from agent.cli.main import main
 
 INVALID = sorted((Path(__file__).parent / "data" / "invalid").glob("*.yaml"))
 ROOT = Path(__file__).resolve().parent.parent

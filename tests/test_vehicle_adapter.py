@@ -23,10 +23,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from agent.autopilot.mission_items import GeoPoint, MissionItemSpec, mission_differences
+from agent.autopilot.safety_gate import ApprovedMission, UploadLimits, check_mission
+from agent.autopilot.vehicle import OnShutdown, Vehicle, VehicleState
 from agent.errors import ConnectFailed, ConnectTimeout, LinkLost, UnsafeMission, UploadRefused
-from agent.mission_items import GeoPoint, MissionItemSpec, mission_differences
-from agent.safety_gate import ApprovedMission, UploadLimits, check_mission
-from agent.vehicle import OnShutdown, Vehicle, VehicleState
 from planners.scene import Geofence, Scene, Threat, Trajectory
 
 REPO = Path(__file__).resolve().parents[1]

@@ -19,9 +19,9 @@ from pathlib import Path
 import pymap3d
 import pytest
 
-from agent.sim_mission import load_mission_view
-from agent.sim_procs import PortPool, Supervisor
-from agent.sim_report import read_events, read_track_rows
+from agent.sim.mission import load_mission_view
+from agent.sim.procs import PortPool, Supervisor
+from agent.sim.report import read_events, read_track_rows
 
 ROOT = Path(__file__).resolve().parent.parent
 MISSION = ROOT / "mission_configs" / "paper-2uav.yaml"

@@ -21,11 +21,11 @@ from typing import Any
 
 import pymap3d
 
-from agent.acl import write_tls_acl_config
-from agent.bus import BusConfig
-from agent.certs import create_pki
-from agent.config import Mission
-from agent.sim_procs import unused_port
+from agent.mission.config import Mission
+from agent.sim.procs import unused_port
+from agent.swarm.acl import write_tls_acl_config
+from agent.swarm.bus import BusConfig
+from agent.swarm.certs import create_pki
 
 __all__ = ["TlsFleet", "events", "free_port", "processes", "start_uav", "tls_endpoint"]
 

@@ -1,0 +1,168 @@
+"""``swarmplan sim MISSION.yaml [options]``: the local swarm (see :mod:`agent.sim.orchestrator`).
+
+Everything is checked before anything starts (mission, fault schedule, speedup, output
+folders): bad input is exit code 2 with a message naming the option and the fix. Exit code 0
+when every surviving UAV reached its target safely, 1 otherwise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import sys
+from pathlib import Path
+
+from agent.sim.faults import FAULT_KINDS, Fault, FaultError, build_schedule, parse_fault
+
+__all__ = ["add_arguments", "run"]
+
+EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of CONTRACTS.md, plus --logs and --start-timeout-s."""
+    parser.add_argument("mission", type=Path, help="mission YAML with a fleet")
+    parser.add_argument(
+        "--speedup",
+        type=float,
+        default=1.0,
+        help="simulated clocks run K times faster than wall time (default 1)",
+    )
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=300.0,
+        metavar="S",
+        help="wall-clock limit of the flight after the go [s] (default 300)",
+    )
+    for kind, what in (
+        ("kill-agent", "SIGKILL the agent; its vehicle keeps flying its last mission"),
+        ("kill-uav", "SIGKILL the agent and its vehicle"),
+        ("freeze", "SIGSTOP the agent: a silent peer"),
+        ("thaw", "SIGCONT a frozen agent"),
+        ("join", "a new UAV (new id) with vehicle and agent appears in the start area"),
+        ("link-down", "the vehicle's MAVLink link goes silent (both ways) until --link-up"),
+        ("link-up", "the vehicle's link comes back"),
+        ("reject-upload", "the vehicle refuses its next mission upload (MISSION_ACK ERROR)"),
+        ("timeout-upload", "the vehicle leaves its next mission upload unanswered"),
+        ("hostile", "a rogue Zenoh session publishes stale, forged and malformed messages "
+                    "on that UAV's keys"),
+    ):
+        parser.add_argument(
+            f"--{kind}",
+            action="append",
+            default=[],
+            metavar="ID@T",
+            help=f"{what}; T wall-clock seconds after the go; repeatable",
+        )
+    parser.add_argument("--report", type=Path, metavar="F.json", help="write the run's report")
+    parser.add_argument(
+        "--track",
+        type=Path,
+        metavar="F.csv",
+        help="write the merged ground-truth track t_s,uav,lat,lon,alt_m",
+    )
+    parser.add_argument(
+        "--png",
+        type=Path,
+        metavar="F.png",
+        help="draw planned paths, flown tracks, faults and replans",
+    )
+    parser.add_argument("--quiet", action="store_true", help="no live status, only the summary")
+    parser.add_argument(
+        "--clock-skew", action="append", default=[], metavar="ID=S",
+        help="offset that agent's wall clock by S seconds (plans must not care); repeatable",
+    )
+    parser.add_argument(
+        "--logs",
+        type=Path,
+        metavar="DIR",
+        help="keep per-process logs, events and tracks here (default: a temporary "
+        "directory, kept only when the run fails)",
+    )
+    parser.add_argument(
+        "--start-timeout-s",
+        type=float,
+        default=60.0,
+        metavar="S",
+        help="wall-clock limit for all agents to meet before the go (default 60)",
+    )
+
+
+def _bad(msg: str) -> int:
+    print(f"swarmplan sim: {msg}", file=sys.stderr)
+    return EXIT_BAD_INPUT
+
+
+def run(args: argparse.Namespace) -> int:
+    """Check the input, run the swarm, print the summary; return the exit code."""
+    from agent.sim.mission import SimInputError, load_mission_view
+    from agent.sim.orchestrator import SimFailure, SimOptions, run_sim
+
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    for name in ("speedup", "duration", "start_timeout_s"):
+        value = getattr(args, name)
+        if not (math.isfinite(value) and value > 0):
+            return _bad(f"--{name.replace('_', '-')} {value:g}: must be a number > 0")
+    for name in ("report", "track", "png"):
+        out = getattr(args, name)
+        if out is not None and not out.parent.resolve().is_dir():
+            return _bad(f"--{name} {out}: folder {out.parent} does not exist; create it first")
+    try:
+        mission = load_mission_view(args.mission)
+    except SimInputError as exc:
+        return _bad(f"{args.mission}: invalid mission:\n{exc}")
+    try:
+        faults: list[Fault] = [
+            parse_fault(kind, spec)
+            for kind in FAULT_KINDS
+            for spec in getattr(args, kind.replace("-", "_"))
+        ]
+        schedule = build_schedule(
+            faults,
+            mission.fleet,
+            mission.start_center,
+            mission.start_radius_m,
+            mission.safe_distance_m,
+        )
+    except FaultError as exc:
+        return _bad(str(exc))
+    try:
+        skews = tuple(_parse_skew(s) for s in args.clock_skew)
+    except ValueError as exc:
+        print(f"swarmplan sim: --clock-skew {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    opts = SimOptions(
+        mission_path=args.mission,
+        speedup=args.speedup,
+        duration_s=args.duration,
+        faults=schedule,
+        report=args.report,
+        track=args.track,
+        png=args.png,
+        quiet=args.quiet,
+        logs=args.logs,
+        start_timeout_s=args.start_timeout_s,
+        clock_skew_s=skews,
+    )
+    try:
+        outcome = run_sim(opts, mission)
+    except SimFailure as exc:
+        print(f"swarmplan sim: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    except KeyboardInterrupt:  # a second Ctrl-C while the report was being written
+        return EXIT_FAILURE
+    return outcome.exit_code
+
+
+def _parse_skew(text: str) -> tuple[str, float]:
+    """``uav2=-3.5`` -> ("uav2", -3.5)."""
+    uav, sep, value = text.partition("=")
+    try:
+        seconds = float(value)
+    except ValueError:
+        seconds = float("nan")
+    if not sep or not uav or seconds != seconds or abs(seconds) > 3600:
+        raise ValueError(f"{text!r}: expected ID=SECONDS, e.g. uav2=-3.5 (|S| <= 3600)")
+    return uav, seconds

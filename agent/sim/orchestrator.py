@@ -1,0 +1,756 @@
+"""``swarmplan sim``: a whole swarm on one machine, on loopback, with faults on demand.
+
+One vehicle simulator (``python -m sitl.vehicle``) and one agent (``python -m agent run``) per
+UAV of the mission's fleet, each in its own process group with its output in a log file. Each
+vehicle takes fault commands on its own UDP control port (``--control-port``). Every agent
+listens on its own TCP endpoint and connects to every other agent's (a full mesh of explicit
+endpoints, no multicast). All share one clock: ``t_s = speedup * (time.time() - clock_epoch)``.
+
+Sequence: launch vehicles, launch agents, wait until every agent has seen every other fleet UAV
+join, give the go (``python -m agent go``, or :mod:`agent.sim.go` where that is not installed;
+repeated while not every agent reports ``go``), run the fault schedule (times after the go;
+vehicle faults go to the vehicle's control port, and a ``hostile`` fault runs
+:mod:`agent.sim.hostile` against every live agent), redraw the live status, and stop when every
+live UAV has reached its target (its own ``target_reached`` event after its latest plan AND the
+ground truth
+within :data:`agent.sim.report.TARGET_TOLERANCE_M` of that plan's target; a vehicle whose agent is
+gone or frozen must have arrived by ground truth too, or come to rest for :data:`SETTLED_S`) and
+no fault is pending, or when ``duration_s`` has passed. Then every process is
+stopped (see :mod:`agent.sim.procs`) and the files are read into the report.
+
+A joining UAV gets a new vehicle at a free spot of the start area (chosen when the schedule is
+checked) and an agent with no extra flags: its id is not in the mission's fleet, and like a real
+UAV it takes its start from its vehicle's telemetry. It connects to the live agents' endpoints.
+
+What ``sim`` relies on from the agent runtime (API.md, "Agent runtime <-> sim orchestrator"):
+
+* flags ``run --mission M --id ID --vehicle udpin://127.0.0.1:P --listen EP --connect EP...
+  --events F --clock-epoch T --speedup K``, and ``go MISSION --connect EP...``;
+* events, one JSON object per line, flushed per line, ``t_s`` on the shared clock, ``observer``
+  the writing agent: ``member_joined`` for every peer it sees (the go waits for a full mesh),
+  ``go``, ``epoch`` (``epoch``, ``members``), ``allocation`` (``epoch``, ``digest``, ``channel``),
+  ``plan`` for its own UAV (``uav``, ``epoch``, ``waypoints_enu``, ``target_enu``, ...),
+  ``mission_accepted`` (``uav``, ``epoch``), ``target_reached`` (``uav``), ``member_lost``;
+* an agent whose id is not in the mission's fleet (a joiner) runs like any other.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.util
+import logging
+import math
+import shutil
+import signal
+import socket
+import sys
+import tempfile
+import time
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import FrameType
+from typing import Any, Literal, TextIO
+
+import pymap3d
+
+from agent.sim.faults import VEHICLE_KINDS, Fault
+from agent.sim.mission import MissionView
+from agent.sim.procs import ManagedProcess, PortPool, Supervisor, tail_text
+from agent.sim.report import (
+    TARGET_TOLERANCE_M,
+    FaultRecord,
+    TrackRow,
+    UavFate,
+    build_report,
+    last_own_plan,
+    merge_tracks,
+    read_events,
+    read_track_rows,
+    tracks_enu,
+    write_track_csv,
+)
+from agent.sim.status import EventTail, StatusBoard, StatusRenderer, TrackTail
+from agent.swarm.keys import id_order_key
+
+__all__ = [
+    "SimFailure",
+    "SimInterrupted",
+    "SimOptions",
+    "SimOutcome",
+    "print_summary",
+    "run_sim",
+    "uav_finished",
+]
+
+log = logging.getLogger("agent.sim.orchestrator")
+
+POLL_S = 0.1
+GO_ATTEMPTS = 3
+GO_WAIT_S = 5.0
+SETTLED_MOVE_M = 0.5
+CONTROL_TIMEOUT_S = 1.0
+"""Wall-clock limit for a vehicle's answer on its control port [s]."""
+LINK_DOWN_S = 3600.0
+"""``link-down`` silences the vehicle this long; ``link-up`` ends it [s, wall]."""
+_VEHICLE_COMMANDS = {
+    "link-down": f"silence {LINK_DOWN_S:g}",
+    "link-up": "silence 0",
+    "reject-upload": "reject-upload",
+    "timeout-upload": "timeout-upload",
+}
+SETTLED_S = 10.0
+END_SETTLE_S = 5.0
+"""The run ends once every UAV has been done this long [sim s]: braking from 10 m/s at 3 m/s^2
+takes 3.3 s."""
+"""A vehicle without a running agent that moved less than SETTLED_MOVE_M for this long
+(sim clock) [s] has finished what it will do: the run need not wait for it."""
+
+
+class SimFailure(RuntimeError):
+    """The swarm could not be started (a process died, agents never met); exit code 1."""
+
+
+class SimInterrupted(Exception):
+    """SIGTERM or SIGHUP to ``sim``: stop the swarm and report what happened so far."""
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    """One sim run, as the command line asked for it."""
+
+    mission_path: Path
+    speedup: float = 1.0
+    duration_s: float = 300.0
+    """Wall-clock limit of the flight, counted from the go [s]."""
+    faults: tuple[Fault, ...] = ()
+    """Checked and ordered by :func:`agent.sim.faults.build_schedule`."""
+    report: Path | None = None
+    track: Path | None = None
+    png: Path | None = None
+    quiet: bool = False
+    logs: Path | None = None
+    """Keep logs, events and tracks here; default a temporary directory kept only on failure."""
+    start_timeout_s: float = 60.0
+    """Wall-clock limit for every agent to see every other [s]."""
+    python: str = sys.executable
+    clock_skew_s: tuple[tuple[str, float], ...] = ()
+    """(uav, seconds) added to that agent's wall clock: shows that plans never compare clocks
+    across agents. Its events' t_s are skewed by as much (sped up)."""
+
+
+@dataclass(frozen=True)
+class SimOutcome:
+    """What ``run_sim`` hands back to the command line."""
+
+    exit_code: int
+    report: dict[str, Any]
+    work_dir: Path
+
+
+@dataclass
+class _Uav:
+    uav: str
+    sysid: int
+    start: tuple[float, float]
+    udp_port: int
+    zenoh_port: int
+    control_port: int
+    events_path: Path
+    track_path: Path
+    joined: bool = False
+    vehicle: ManagedProcess | None = None
+    agent: ManagedProcess | None = None
+    agent_fate: Literal["running", "killed", "frozen", "crashed"] = "running"
+    vehicle_fate: Literal["running", "killed", "crashed"] = "running"
+    events: list[dict[str, Any]] = field(default_factory=list)
+    anchor: tuple[float, float, float] | None = None
+    """Where the vehicle was when it last moved more than SETTLED_MOVE_M (ENU) [m]."""
+    moved_t_s: float = 0.0
+    last_t_s: float = 0.0
+    event_tail: EventTail | None = None
+    track_tail: TrackTail | None = None
+
+    @property
+    def endpoint(self) -> str:
+        return f"tcp/127.0.0.1:{self.zenoh_port}"
+
+    def agent_live(self) -> bool:
+        """Running and not frozen: expected to take part in the swarm."""
+        return self.agent_fate == "running"
+
+
+@contextlib.contextmanager
+def _signals_raise() -> Iterator[None]:
+    """The first SIGINT/SIGTERM/SIGHUP interrupts the run; later ones are ignored while it stops.
+
+    SIGINT raises KeyboardInterrupt, the others :class:`SimInterrupted`; either way the run
+    stops its processes and still writes its report.
+    """
+    fired = False
+
+    def handler(signum: int, _frame: FrameType | None) -> None:
+        nonlocal fired
+        if fired:
+            return
+        fired = True
+        if signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        raise SimInterrupted(signal.Signals(signum).name)
+
+    sigs = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+    old = {s: signal.signal(s, handler) for s in sigs}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+class _Run:
+    """State of one run; :func:`run_sim` is its only user."""
+
+    def __init__(self, opts: SimOptions, mission: MissionView, work_dir: Path, out: TextIO):
+        self.opts = opts
+        self.mission = mission
+        self.work_dir = work_dir
+        self.out = out
+        self.ports = PortPool()
+        self.clock_epoch = time.time()
+        self.uavs: dict[str, _Uav] = {}
+        self.board = StatusBoard()
+        self.renderer = StatusRenderer(sys.stderr, tty=sys.stderr.isatty())
+        self.fault_records: list[FaultRecord] = []
+        self.unexpected: list[str] = []
+        self.go_wall: float | None = None
+        self._go_proc: ManagedProcess | None = None
+        self._go_attempts = 0
+        self._go_started = 0.0
+        self._go_done = False
+        self.pending = list(opts.faults)
+
+    def sim_t(self, wall: float | None = None) -> float:
+        return self.opts.speedup * ((time.time() if wall is None else wall) - self.clock_epoch)
+
+    # ------------------------------------------------------------------ launching
+
+    def _new_uav(self, uav: str, start: tuple[float, float], joined: bool) -> _Uav:
+        slot = _Uav(
+            uav=uav,
+            sysid=len(self.uavs) + 1,
+            start=start,
+            udp_port=self.ports.udp(),
+            zenoh_port=self.ports.tcp(),
+            control_port=self.ports.udp(),
+            events_path=self.work_dir / f"events-{uav}.jsonl",
+            track_path=self.work_dir / f"track-{uav}.csv",
+            joined=joined,
+        )
+        slot.event_tail = EventTail(slot.events_path)
+        slot.track_tail = TrackTail(slot.track_path, uav)
+        self.uavs[uav] = slot
+        self.board.add(uav)
+        return slot
+
+    def _launch_vehicle(self, sup: Supervisor, u: _Uav) -> None:
+        lat, lon, alt = pymap3d.enu2geodetic(u.start[0], u.start[1], 0.0, *self.mission.origin)
+        argv = [
+            self.opts.python, "-m", "sitl.vehicle",
+            "--port", str(u.udp_port),
+            "--sysid", str(u.sysid),
+            "--home", f"{float(lat):.8f},{float(lon):.8f},{float(alt):.2f}",
+            "--speedup", f"{self.opts.speedup:g}",
+            "--clock-epoch", f"{self.clock_epoch:.6f}",
+            "--uav", u.uav,
+            "--track", str(u.track_path),
+            "--control-port", str(u.control_port),
+        ]  # fmt: skip
+        u.vehicle = sup.start(f"vehicle {u.uav}", argv, f"vehicle-{u.uav}.log")
+
+    def _launch_agent(self, sup: Supervisor, u: _Uav, peers: Sequence[_Uav]) -> None:
+        argv = [
+            self.opts.python, "-m", "agent", "run",
+            "--mission", str(self.opts.mission_path.resolve()),
+            "--id", u.uav,
+            "--vehicle", f"udpin://127.0.0.1:{u.udp_port}",
+            "--listen", u.endpoint,
+        ]  # fmt: skip
+        for p in peers:
+            if p is not u:
+                argv += ["--connect", p.endpoint]
+        argv += [
+            "--events", str(u.events_path),
+            "--clock-epoch", f"{self.clock_epoch:.6f}",
+            "--speedup", f"{self.opts.speedup:g}",
+        ]  # fmt: skip
+        skew = dict(self.opts.clock_skew_s).get(u.uav)
+        if skew is not None:
+            argv += ["--clock-skew-s", f"{skew:g}"]
+        u.agent = sup.start(f"agent {u.uav}", argv, f"agent-{u.uav}.log")
+
+    def launch_fleet(self, sup: Supervisor) -> None:
+        fleet = [
+            self._new_uav(uid, start, joined=False) for uid, start in self.mission.fleet.items()
+        ]
+        for u in fleet:
+            self._launch_vehicle(sup, u)
+        for u in fleet:
+            self._launch_agent(sup, u, fleet)
+
+    # ------------------------------------------------------------------ polling
+
+    def poll(self) -> None:
+        """Read new events and samples; notice processes that died on their own."""
+        for u in self.uavs.values():
+            assert u.event_tail is not None and u.track_tail is not None
+            for ev in u.event_tail.poll():
+                u.events.append(ev)
+                self.board.on_event(ev)
+            row = u.track_tail.poll()
+            if row is not None and u.vehicle_fate == "running":
+                enu = self._enu(row)
+                self.board.set_position(u.uav, enu)
+                if u.anchor is None or math.dist(enu, u.anchor) > SETTLED_MOVE_M:
+                    u.anchor, u.moved_t_s = enu, row.t_s
+                u.last_t_s = row.t_s
+            self._check_exits(u)
+
+    def close_tails(self) -> None:
+        for u in self.uavs.values():
+            for tail in (u.event_tail, u.track_tail):
+                if tail is not None:
+                    tail.close()
+
+    def _enu(self, row: TrackRow) -> tuple[float, float, float]:
+        e, n, up = pymap3d.geodetic2enu(
+            float(row.lat), float(row.lon), float(row.alt_m), *self.mission.origin
+        )
+        return (float(e), float(n), float(up))
+
+    def _check_exits(self, u: _Uav) -> None:
+        for proc, role in ((u.agent, "agent"), (u.vehicle, "vehicle")):
+            if proc is None or proc.expected_exit or proc.running():
+                continue
+            proc.expected_exit = True  # report once
+            code = proc.popen.returncode
+            msg = f"{proc.name} exited on its own (code {code}); log {proc.log_path}"
+            self.unexpected.append(msg)
+            log.warning("%s", msg)
+            if role == "agent":
+                u.agent_fate = "crashed"
+                self.board.set_fate(u.uav, "crashed")
+            else:
+                u.vehicle_fate = "crashed"
+                self.board.set_fate(u.uav, "lost")
+                self.board.set_position(u.uav, None)
+
+    def draw(self, phase: str, force: bool = False) -> None:
+        if self.opts.quiet or not (force or self.renderer.due(time.time())):
+            return
+        t_go = 0.0 if self.go_wall is None else time.time() - self.go_wall
+        done = len(self.opts.faults) - len(self.pending)
+        header = (
+            f"[{self.mission.name}] {phase}  sim t={self.sim_t():7.1f} s  "
+            f"wall {t_go:6.1f} s since go  x{self.opts.speedup:g}  "
+            f"faults {done}/{len(self.opts.faults)}"
+        )
+        self.renderer.draw(header, self.board.lines(), time.time())
+
+    # ------------------------------------------------------------------ start and go
+
+    def wait_present(self) -> None:
+        """Until every fleet agent has seen every other fleet UAV join."""
+        deadline = time.monotonic() + self.opts.start_timeout_s
+        fleet = set(self.mission.fleet)
+        while True:
+            self.poll()
+            if self.unexpected:
+                raise SimFailure(self._failure_text("a process died while the swarm started"))
+            missing = {u.uav: fleet - {u.uav} - self._seen_joined(u) for u in self.uavs.values()}
+            if not any(missing.values()):
+                return
+            if time.monotonic() > deadline:
+                detail = "; ".join(f"{k} misses {sorted(v)}" for k, v in missing.items() if v)
+                raise SimFailure(
+                    self._failure_text(
+                        f"agents did not all meet within {self.opts.start_timeout_s:g} s: {detail}"
+                    )
+                )
+            self.draw("starting")
+            time.sleep(POLL_S)
+
+    @staticmethod
+    def _seen_joined(u: _Uav) -> set[str]:
+        return {str(e.get("uav")) for e in u.events if e.get("kind") == "member_joined"}
+
+    def give_go(self, sup: Supervisor) -> None:
+        """Start the go (``swarmplan go``, else :mod:`agent.sim.go`); the fault clock starts now."""
+        if importlib.util.find_spec("agent.cli.go") is not None:
+            argv = [self.opts.python, "-m", "agent", "go", str(self.opts.mission_path.resolve())]
+        else:
+            argv = [self.opts.python, "-m", "agent.sim.go", self.mission.name]
+        for u in self.uavs.values():
+            argv += ["--connect", u.endpoint]
+        self._go_proc = sup.start("go", argv, "go.log")
+        self._go_proc.expected_exit = True
+        self._go_attempts += 1
+        self._go_started = time.monotonic()
+        if self.go_wall is None:
+            self.go_wall = time.time()
+
+    def retry_go(self, sup: Supervisor) -> None:
+        """Give the go again while some fleet agent has not reported it (a put may be lost).
+
+        Never blocks the flight: agents that launch by themselves once the fleet is present
+        need no go at all, so after :data:`GO_ATTEMPTS` tries this only logs.
+        """
+        if self._go_done or self._go_proc is None:
+            return
+        fleet = [u for u in self.uavs.values() if not u.joined and u.agent_live()]
+        if all(any(e.get("kind") == "go" for e in u.events) for u in fleet):
+            self._go_done = True
+        elif self._go_proc.running() or time.monotonic() - self._go_started < GO_WAIT_S:
+            return
+        elif self._go_proc.popen.returncode:
+            self._go_done = True  # a broken go command will not mend itself
+            log.warning(
+                "the go command failed (exit %s):\n%s",
+                self._go_proc.popen.returncode,
+                tail_text(self._go_proc.log_path, 5),
+            )
+        elif self._go_attempts >= GO_ATTEMPTS:
+            self._go_done = True
+            log.warning("not every agent reported the go; see %s", self._go_proc.log_path)
+        else:
+            self.give_go(sup)
+
+    # ------------------------------------------------------------------ faults
+
+    def fire_due(self, sup: Supervisor) -> None:
+        assert self.go_wall is not None
+        while self.pending and time.time() >= self.go_wall + self.pending[0].at_s:
+            self._fire(sup, self.pending.pop(0))
+
+    def _fire(self, sup: Supervisor, f: Fault) -> None:
+        t_s = self.sim_t()
+        if f.kind == "join":
+            assert f.start is not None
+            u = self._new_uav(f.uav, f.start, joined=True)
+            self._launch_vehicle(sup, u)
+            self._launch_agent(sup, u, [p for p in self.uavs.values() if p.agent_live()])
+        elif f.kind in VEHICLE_KINDS:
+            self._control(self.uavs[f.uav], _VEHICLE_COMMANDS[f.kind])
+        elif f.kind == "hostile":
+            self._hostile(sup, f.uav)
+        else:
+            u = self.uavs[f.uav]
+            assert u.agent is not None
+            if f.kind in ("kill-agent", "kill-uav"):
+                sup.kill(u.agent)
+                u.agent_fate = "killed"
+                self.board.set_fate(u.uav, "killed")
+                if f.kind == "kill-uav" and u.vehicle is not None:
+                    sup.kill(u.vehicle)
+                    u.vehicle_fate = "killed"
+                    self.board.set_fate(u.uav, "lost")
+                    self.board.set_position(u.uav, None)
+            elif f.kind == "freeze":
+                sup.signal(u.agent, signal.SIGSTOP)
+                u.agent_fate = "frozen"
+                self.board.set_fate(u.uav, "frozen")
+            else:  # thaw
+                sup.signal(u.agent, signal.SIGCONT)
+                u.agent_fate = "running"
+                self.board.set_fate(u.uav, None)
+        survivors = tuple(
+            sorted(
+                p.uav
+                for p in self.uavs.values()
+                if p.agent_live() and (p.uav != f.uav or f.kind in ("join", "thaw"))
+            )
+        )
+        self.fault_records.append(FaultRecord(f.kind, f.uav, t_s, survivors))
+        log.info("fault %s %s at t=%.2f s", f.kind, f.uav, t_s)
+
+    def _control(self, u: _Uav, command: str) -> None:
+        """Send a fault command to ``u``'s vehicle; an unanswered one is a problem of the run."""
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+            sock.settimeout(CONTROL_TIMEOUT_S)
+            try:
+                sock.sendto(command.encode(), ("127.0.0.1", u.control_port))
+                reply = sock.recv(512).decode(errors="replace").strip()
+            except OSError as exc:
+                reply = f"no answer ({exc})"
+        if reply != "ok":
+            msg = f"vehicle {u.uav}: control command {command!r} failed: {reply}"
+            self.unexpected.append(msg)
+            log.warning("%s", msg)
+
+    def _hostile(self, sup: Supervisor, uav: str) -> None:
+        """A rogue session speaking on ``uav``'s keys (:mod:`agent.sim.hostile`)."""
+        live = [u for u in self.uavs.values() if u.agent_live()]
+        epochs = [int(e["epoch"]) for u in live for e in u.events
+                  if e.get("kind") == "epoch" and isinstance(e.get("epoch"), int)]
+        others = sorted((u.uav for u in live if u.uav != uav), key=id_order_key)
+        argv = [
+            self.opts.python, "-m", "agent.sim.hostile", self.mission.name, uav,
+            "--epoch", str(max(epochs, default=1)),
+            "--other", others[0] if others else uav,
+        ]  # fmt: skip
+        for u in live:
+            argv += ["--connect", u.endpoint]
+        proc = sup.start(f"hostile {uav}", argv, f"hostile-{uav}-{len(self.fault_records)}.log")
+        proc.expected_exit = True
+
+    # ------------------------------------------------------------------ the end
+
+    def arrived(self, u: _Uav) -> bool:
+        settled = u.anchor is not None and u.last_t_s - u.moved_t_s >= SETTLED_S
+        return uav_finished(
+            u.events, u.uav, self.board.uavs[u.uav].position, u.agent_live(), settled
+        )
+
+    def all_done(self) -> bool:
+        if self.pending:
+            return False
+        flying = [u for u in self.uavs.values() if u.vehicle_fate == "running"]
+        return all(self.arrived(u) for u in flying)
+
+    def fly(self, sup: Supervisor) -> str:
+        assert self.go_wall is not None
+        end = self.go_wall + self.opts.duration_s
+        done_since: float | None = None
+        while True:
+            self.fire_due(sup)
+            self.poll()
+            self.retry_go(sup)
+            self.draw("flying")
+            # Done for END_SETTLE_S of sim time on end: a vehicle that reached its target
+            # at speed is still braking past it, and the report judges where it comes to rest.
+            if not self.all_done():
+                done_since = None
+            elif done_since is None:
+                done_since = time.time()
+            elif (time.time() - done_since) * self.opts.speedup >= END_SETTLE_S:
+                return "all_reached"
+            if time.time() >= end:
+                return "duration"
+            nxt = self.go_wall + self.pending[0].at_s if self.pending else math.inf
+            time.sleep(max(0.0, min(POLL_S, nxt - time.time())))
+
+    def _failure_text(self, what: str) -> str:
+        parts = [what]
+        for u in self.uavs.values():
+            for proc in (u.vehicle, u.agent):
+                if proc is not None and not proc.running():
+                    parts.append(
+                        f"--- {proc.name} (exit {proc.popen.returncode}), "
+                        f"last lines of {proc.log_path}:\n{tail_text(proc.log_path)}"
+                    )
+        return "\n".join(parts)
+
+    # ------------------------------------------------------------------ outputs
+
+    def collect(
+        self, ended: str, wall_s: float, failure: SimFailure | None = None
+    ) -> dict[str, Any]:
+        """Read the finished files (processes are stopped) into the report; write outputs."""
+        events: list[dict[str, Any]] = []
+        rows: list[list[TrackRow]] = []
+        for u in self.uavs.values():
+            events.extend(read_events(u.events_path))
+            rows.append(read_track_rows(u.track_path, u.uav))
+        merged = merge_tracks(rows)
+        tracks = tracks_enu(merged, self.mission.origin)
+        fates = {u.uav: UavFate(u.agent_fate, u.vehicle_fate, u.joined) for u in self.uavs.values()}
+        report = build_report(
+            mission=self.mission.name,
+            safe_distance_m=self.mission.safe_distance_m,
+            speedup=self.opts.speedup,
+            events=events,
+            faults=self.fault_records,
+            tracks=tracks,
+            threats=self.mission.threats,
+            fates=fates,
+            ended=ended,
+            wall_s=wall_s,
+            unexpected_exits=self.unexpected,
+        )
+        if ended == "interrupted":
+            report["summary"]["ok"] = False
+            report["summary"]["problems"].append("interrupted before the end")
+        if failure is not None:
+            report["summary"]["ok"] = False
+            report["summary"]["problems"].append(str(failure).splitlines()[0])
+        if self.opts.track is not None:
+            write_track_csv(self.opts.track, merged)
+        if self.opts.report is not None:
+            import json
+
+            self.opts.report.write_text(json.dumps(report, indent=1, allow_nan=False) + "\n")
+        if self.opts.png is not None:
+            from agent.sim.plot import draw_sim
+
+            s = report["summary"]
+            closest = None
+            if s["min_separation_uavs"] is not None:
+                a, b = s["min_separation_uavs"]
+                closest = (a, b, float(s["min_separation_m"]), float(s["min_separation_t_s"]))
+            draw_sim(
+                self.opts.png, self.mission, report["events"], tracks, report["faults"], closest
+            )
+        return report
+
+
+def uav_finished(
+    events: Sequence[Mapping[str, Any]],
+    uav: str,
+    position: tuple[float, float, float] | None,
+    agent_live: bool,
+    settled: bool,
+) -> bool:
+    """Whether the run need not wait for ``uav`` any more.
+
+    With a running agent: its own ``target_reached`` after its latest own plan, and the ground
+    truth ``position`` within :data:`agent.sim.report.TARGET_TOLERANCE_M` of that plan's target.
+    Without one (killed, frozen): the ground truth at the last plan's target, or ``settled``
+    (come to rest: nothing will move it any more).
+    """
+    if not agent_live and settled:
+        return True
+    plan = last_own_plan(events, uav)
+    if plan is None or position is None:
+        return False
+    target = plan.get("target_enu")
+    if not isinstance(target, list) or len(target) < 2:
+        return False
+    if math.hypot(position[0] - float(target[0]), position[1] - float(target[1])) > (
+        TARGET_TOLERANCE_M
+    ):
+        return False
+    if not agent_live:
+        return True
+    t_plan = float(plan["t_s"])
+    return any(
+        e.get("kind") == "target_reached"
+        and e.get("observer") == uav
+        and e.get("uav", uav) == uav
+        and float(e["t_s"]) >= t_plan
+        for e in events
+    )
+
+
+def run_sim(opts: SimOptions, mission: MissionView, out: TextIO = sys.stdout) -> SimOutcome:
+    """Run the swarm, always stop every process, write the outputs; return the exit code.
+
+    Ctrl-C, SIGTERM and SIGHUP stop the run early: processes are stopped, outputs written,
+    exit code 1.
+
+    Raises:
+        SimFailure: the swarm could not be started (the message carries the logs' tails); the
+            report is written all the same, with ``summary.ended`` "start_failed".
+    """
+    keep = opts.logs is not None
+    work_dir = (
+        opts.logs if opts.logs is not None else Path(tempfile.mkdtemp(prefix="swarmplan-sim-"))
+    )
+    work_dir.mkdir(parents=True, exist_ok=True)
+    run = _Run(opts, mission, work_dir, out)
+    ended = "error"
+    started = time.monotonic()
+    interrupted: BaseException | None = None
+    failure: SimFailure | None = None
+    ok = False
+    try:
+        with _signals_raise(), Supervisor(work_dir) as sup:
+            try:
+                run.launch_fleet(sup)
+                run.wait_present()
+                run.give_go(sup)
+                ended = run.fly(sup)
+            except (KeyboardInterrupt, SimInterrupted) as exc:
+                ended, interrupted = "interrupted", exc
+            except SimFailure as exc:
+                ended, failure = "start_failed", exc
+            finally:
+                run.draw("stopping", force=True)
+                run.renderer.done()
+                run.close_tails()
+        report = run.collect(ended, time.monotonic() - started, failure)
+        ok = bool(report["summary"]["ok"])
+        if failure is None:
+            print_summary(out, report, work_dir if not ok or keep else None)
+    finally:
+        if not ok and not keep:
+            print(f"logs kept in {work_dir}", file=sys.stderr)
+        elif not keep:
+            shutil.rmtree(work_dir, ignore_errors=True)
+    if failure is not None:
+        raise failure
+    if interrupted is not None:
+        log.info("interrupted by %r", interrupted)
+    return SimOutcome(0 if ok else 1, report, work_dir)
+
+
+def print_summary(out: TextIO, report: dict[str, Any], logs: Path | None) -> None:
+    """The human summary: verdict, separation, threats, epochs, replans, a per-UAV table."""
+    s = report["summary"]
+    uavs = report["uavs"]
+    live = [u for u, e in uavs.items() if e["agent"] == "running"]
+    reached = [u for u in live if uavs[u]["reached_target"]]
+    w = out.write
+    w(
+        f"\nswarmplan sim {report['mission']}: {'OK' if s['ok'] else 'FAILED'}  "
+        f"({len(reached)}/{len(live)} surviving UAVs reached their targets; ended: {s['ended']}, "
+        f"{s['wall_s']:.1f} s wall, x{report['speedup']:g})\n"
+    )
+    if s["min_separation_m"] is not None:
+        a, b = s["min_separation_uavs"]
+        w(
+            f"  min flown separation {s['min_separation_m']:.1f} m ({a}-{b} at "
+            f"t={s['min_separation_t_s']:.1f} s), "
+            f"d_s {s['safe_distance_m']:g} m: {'ok' if s['separation_ok'] else 'VIOLATED'}\n"
+        )
+    inside = "no sample inside" if s["threat_ok"] else f"{s['threat_samples']} samples inside"
+    w(f"  threats: {inside}\n")
+    if s["epochs"]:
+        w(
+            f"  epochs {s['epochs'][0]}..{s['epochs'][-1]}: digests "
+            f"{'agree' if s['digests_agree'] else 'DISAGREE'}\n"
+        )
+    for f in s["replan_worst_wall_s"]:
+        worst = f["all_accepted_wall_s"]
+        w(
+            f"  {f['fault']} {f['uav']} at t={f['fault_t_s']:.1f} s: "
+            + (
+                f"every survivor's new mission accepted after {worst:.2f} s wall "
+                f"({f['all_accepted_since_detection_wall_s'] or 0.0:.2f} s after detection)\n"
+                if worst is not None
+                else "not every survivor got a new mission accepted\n"
+            )
+        )
+        for r in s["replans"]:
+            if (r["fault"], r["uav"], r["fault_t_s"]) != (f["fault"], f["uav"], f["fault_t_s"]):
+                continue
+            parts = [
+                f"{k} {r[k + '_wall_s']:.3f}"
+                for k in ("detection", "epoch", "allocation", "planning", "upload")
+                if r[k + "_wall_s"] is not None
+            ]
+            w(f"    {r['survivor']:<8} " + (", ".join(parts) or "no replan seen") + " (wall s)\n")
+    w(
+        f"  {'uav':<8} {'reached':<8} {'missions':>8} {'epoch':>6} {'min_sep_m':>10} "
+        f"{'threat':<7} agent/vehicle\n"
+    )
+    for u, e in uavs.items():
+        sep = "-" if e["min_separation_m"] is None else f"{e['min_separation_m']:.1f}"
+        w(
+            f"  {u:<8} {str(e['reached_target']).lower():<8} {e['missions_uploaded']:>8} "
+            f"{e['final_epoch'] if e['final_epoch'] is not None else '-':>6} {sep:>10} "
+            f"{str(e['entered_threat']).lower():<7} {e['agent']}/{e['vehicle']}\n"
+        )
+    for p in s["problems"]:
+        w(f"  problem: {p}\n")
+    if logs is not None:
+        w(f"  logs, events and tracks: {logs}\n")
+    out.flush()
