@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 from agent.protocol.epoch import Adopt
-from agent.runtime.link import Coordinator
+from agent.runtime.link import QueueListener, SwarmLink
 from agent.swarm.bus import Bus, BusConfig
 from agent.swarm.membership import MembershipEvent
 from bench.bus import _ep, _port
@@ -30,22 +30,26 @@ MISSION = "bench-coord"
 REPO = Path(__file__).resolve().parents[1]
 
 
-async def _drive(coord: Coordinator, log: list[tuple[float, object]]) -> None:
-    async for event in coord.events():
+async def _drive(link: SwarmLink, listener: QueueListener,
+                 log: list[tuple[float, object]]) -> None:
+    async for event in listener.events():
         log.append((time.perf_counter(), event))
         if isinstance(event, Adopt):
-            coord.publish_digest(f"{event.announce.epoch:064x}", {})
+            link.publish_digest(event.announce.epoch, f"{event.announce.epoch:064x}", {})
+
+
+async def _run(link: SwarmLink, listener: QueueListener, log: list[tuple[float, object]]) -> None:
+    async with asyncio.TaskGroup() as tg:
+        tg.create_task(link.run())
+        tg.create_task(_drive(link, listener, log))
 
 
 async def _agent(uav: str, listen: str, connect: str, lease_s: float) -> None:
     cfg = BusConfig(listen=(listen,), connect=(connect,), lease_s=lease_s)
     async with Bus.open(cfg) as bus:
-        coord = Coordinator(bus, MISSION, uav)
-        coord.update_own((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+        link, listener = SwarmLink.standalone(bus, MISSION, uav)
         print("ready", flush=True)
-        async with asyncio.TaskGroup() as tg:
-            tg.create_task(coord.run())
-            tg.create_task(_drive(coord, []))
+        await _run(link, listener, [])
 
 
 def _spawn(uav: str, connect: str, lease_s: float) -> subprocess.Popen[bytes]:
@@ -73,11 +77,10 @@ async def _one(fault: str, lease_s: float) -> tuple[float, float]:
         Bus.open(BusConfig(listen=(_ep(_port()),), connect=(_ep(hub),), lease_s=lease_s)) as b3,
         asyncio.TaskGroup() as tg,
     ):
-        coords = [Coordinator(b2, MISSION, "uav2"), Coordinator(b3, MISSION, "uav3")]
-        tasks = []
-        for c, log in zip(coords, logs, strict=True):
-            c.update_own((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
-            tasks += [tg.create_task(c.run()), tg.create_task(_drive(c, log))]
+        pairs = [SwarmLink.standalone(b, MISSION, uav) for b, uav in ((b2, "uav2"), (b3, "uav3"))]
+        coords = [link for link, _ in pairs]
+        tasks = [tg.create_task(_run(link, listener, log))
+                 for (link, listener), log in zip(pairs, logs, strict=True)]
         procs = [_spawn("uav1", _ep(hub), lease_s)]
         try:
             assert procs[0].stdout is not None

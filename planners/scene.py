@@ -162,3 +162,21 @@ class Trajectory:
         """ENU position [m] at time ``t_s``: start before departure, target after arrival."""
         ts = self.times()
         return np.array([np.interp(t_s, ts, self.waypoints[:, k]) for k in range(3)])
+
+    def clip_from(self, t0_s: float) -> Trajectory:
+        """This trajectory from time ``t0_s`` on: its position then becomes the first waypoint.
+
+        An in-flight plan says nothing about the time before its departure, when the UAV was
+        still flying its previous plan; a check over all time would count conflicts in the past
+        (peers passing the new start point before the UAV got there). Clipping every obstacle at
+        the own departure compares only what is still to come. Unchanged if it departs after
+        ``t0_s``.
+        """
+        if t0_s <= self.depart_s:
+            return self
+        later = self.times() > t0_s
+        head = self.position_at(t0_s)
+        waypoints = (np.vstack((head, self.waypoints[later])) if later.any()
+                     else np.vstack((head, head)))
+        return Trajectory(self.uav_id, waypoints, speed_m_s=self.speed_m_s, depart_s=t0_s,
+                          until_s=self.until_s)

@@ -10,9 +10,10 @@ from collections.abc import Callable, Sequence
 from contextlib import AsyncExitStack
 
 from agent.protocol.epoch import Adopt, Replan
-from agent.runtime.link import Coordinator, give_go
+from agent.runtime.link import QueueListener, SwarmLink
 from agent.swarm import keys
 from agent.swarm.bus import Bus
+from agent.swarm.go import publish_go
 from agent.swarm.keys import Topic
 from agent.swarm.messages import Decoder, EpochAnnounce, PlanCommit, State, Status, encode
 from tests.test_bus import LEASE_S, config, endpoint, free_port, spawn_ready_peer
@@ -26,19 +27,33 @@ async def until(predicate: Callable[[], bool], timeout_s: float = 10.0) -> None:
             await asyncio.sleep(0.02)
 
 
-async def drive(coord: Coordinator) -> None:
+class Node:
+    """One agent's link with a minimal agent behind it (see ``drive``)."""
+
+    def __init__(self, bus: Bus, uav: str, position_enu: tuple[float, float, float],
+                 **options: object) -> None:
+        self.link, self.listener = SwarmLink.standalone(bus, MISSION, uav, position_enu,
+                                                        **options)
+
+    async def run(self) -> None:
+        async with asyncio.TaskGroup() as tg:
+            tg.create_task(self.link.run())
+            tg.create_task(drive(self.link, self.listener))
+
+
+async def drive(link: SwarmLink, listener: QueueListener) -> None:
     """A minimal agent: allocate (a digest of the inputs) and commit a plan on every round."""
-    async for event in coord.events():
+    async for event in listener.events():
         if isinstance(event, Adopt):
             ann = event.announce
             text = repr((ann.members, ann.seed, [s.position_enu for s in ann.snapshot]))
-            coord.publish_digest(hashlib.sha256(text.encode()).hexdigest(), {})
-        rnd = coord.machine.round
+            link.publish_digest(ann.epoch, hashlib.sha256(text.encode()).hexdigest(), {})
+        rnd = link.machine.round
         if isinstance(event, Adopt | Replan) and rnd is not None:
             while rnd.needs_plan:  # plan against what is committed above, until consistent
                 rnd.constraints()
                 wps = ((0.0, 10.0 * rnd.rank, 30.0), (100.0, 10.0 * rnd.rank, 30.0))
-                coord.publish_commit(rnd.commit("top", wps, 10.0, 0.0))
+                link.publish_commit(rnd.commit("top", wps, 10.0, 0.0))
 
 
 def inside_fence(commit: PlanCommit) -> str | None:
@@ -48,11 +63,11 @@ def inside_fence(commit: PlanCommit) -> str | None:
     return None
 
 
-def dropped(coord: Coordinator, **at_least: int) -> Callable[[], bool]:
+def dropped(coord: SwarmLink, **at_least: int) -> Callable[[], bool]:
     return lambda: all(coord.drops[reason] >= n for reason, n in at_least.items())
 
 
-def agreed(coords: Sequence[Coordinator], members: Sequence[str]) -> bool:
+def agreed(coords: Sequence[SwarmLink], members: Sequence[str]) -> bool:
     ids = {c.machine.current_id for c in coords}
     if len(ids) != 1 or None in ids:
         return False
@@ -73,20 +88,16 @@ async def test_agents_agree_ignore_stale_and_forged_messages_and_survive_announc
         for p in ports[1:]:
             buses.append(await stack.enter_async_context(Bus.open(config(p, (ports[0],)))))
         rogue = buses.pop()
-        coords = [
-            Coordinator(bus, MISSION, uav, commit_check=inside_fence)
-            for bus, uav in zip(buses, ids, strict=True)
-        ]
-        tasks = []
-        for i, c in enumerate(coords):
-            c.update_own((10.0 * i, 0.0, 0.0), (0.0, 0.0, 0.0), status=Status.WAITING)
-            tasks += [tg.create_task(c.run()), tg.create_task(drive(c))]
+        nodes = [Node(bus, uav, (10.0 * i, 0.0, 0.0), commit_check=inside_fence)
+                 for i, (bus, uav) in enumerate(zip(buses, ids, strict=True))]
+        coords = [n.link for n in nodes]
+        tasks = [tg.create_task(n.run()) for n in nodes]
         await until(lambda: agreed(coords, ids))
         first = coords[0].machine.current
         assert first is not None and first.announcer == "uav1"
 
         # Every commit of the round reached every agent, in priority order.
-        await until(lambda: all(len(c.last_commits) == 3 for c in coords))
+        await until(lambda: all(len(c.last_commit) == 3 for c in coords))
         rounds = [c.machine.round for c in coords]
         assert [r.rank for r in rounds if r is not None] == [0, 1, 2]
 
@@ -105,24 +116,26 @@ async def test_agents_agree_ignore_stale_and_forged_messages_and_survive_announc
         )
         rogue.publish(keys.uav_key(MISSION, Topic.STATE, "uav2"), encode(impostor))
         for c in coords:
-            await until(dropped(c, bad_field=1, stale_epoch=1))
+            # (the losing racer speaks as uav2: uav2 itself counts it as sent in its name)
+            await until(dropped(c, bad_field=1, **({"sender_mismatch": 1} if c.me == "uav2"
+                                                   else {"stale_epoch": 1})))
             await until(lambda c=c: c.duplicate_ids == {"uav2"})  # type: ignore[misc]
-        assert coords[1].states["uav2"].instance == coords[1].instance  # ours, not the impostor's
+        assert "uav2" not in coords[1].peers  # its own id: never taken from the impostor
         for c in coords[1:]:
             await until(dropped(c, sender_mismatch=1))
         for c in coords[:2]:
             await until(dropped(c, impossible_trajectory=1))
-            assert c.last_commits["uav10"].revision < 5  # the outside revision 5 did not land
+            assert c.last_commit["uav10"].revision < 5  # the outside revision 5 did not land
         assert all(c.machine.current_id == (first.epoch, "uav1") for c in coords)
-        assert coords[2].last_commits["uav1"].revision == 0  # the forged revision 9 did not land
+        assert coords[2].last_commit["uav1"].revision == 0  # the forged revision 9 did not land
 
         # The operator's go reaches everyone, once.
-        assert len(await give_go(rogue, MISSION, repeat=2, period_s=0.1)) == 3
+        seen = await publish_go(rogue, MISSION, repeat_s=0.2, period_s=0.1, wait_for_agents_s=10)
+        assert len(seen) == 3
         await until(lambda: all(c.go_received for c in coords))
 
         # The announcer goes: the next lowest announces a higher epoch without it.
         tasks[0].cancel()
-        tasks[1].cancel()
         await until(lambda: agreed(coords[1:], ["uav2", "uav10"]))
         second = coords[1].machine.current
         assert second is not None and second.announcer == "uav2"
@@ -142,18 +155,14 @@ FROZEN_AGENT = textwrap.dedent(
     """
     import asyncio, sys
     from agent.swarm.bus import Bus, BusConfig
-    from agent.runtime.link import Coordinator, give_go
-    from tests.test_epoch_zenoh import MISSION, drive
+    from tests.test_epoch_zenoh import Node
 
     async def main():
         cfg = BusConfig(listen=(sys.argv[1],), connect=(sys.argv[2],), lease_s=float(sys.argv[3]))
         async with Bus.open(cfg) as bus:
-            coord = Coordinator(bus, MISSION, "uav1")
-            coord.update_own((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+            node = Node(bus, "uav1", (0.0, 0.0, 0.0))
             print("ready", flush=True)
-            async with asyncio.TaskGroup() as tg:
-                tg.create_task(coord.run())
-                tg.create_task(drive(coord))
+            await node.run()
 
     asyncio.run(main())
     """
@@ -177,13 +186,10 @@ async def test_frozen_lowest_agent_adopts_the_newer_epoch_on_resume_instead_of_f
                     announcements.append(msg)
 
         tasks = [tg.create_task(record())]
-        coords = [
-            Coordinator(bus, MISSION, uav)
-            for bus, uav in zip(buses[:2], ["uav2", "uav3"], strict=True)
-        ]
-        for i, c in enumerate(coords):
-            c.update_own((10.0 * (i + 1), 0.0, 0.0), (0.0, 0.0, 0.0))
-            tasks += [tg.create_task(c.run()), tg.create_task(drive(c))]
+        nodes = [Node(bus, uav, (10.0 * (i + 1), 0.0, 0.0))
+                 for i, (bus, uav) in enumerate(zip(buses[:2], ["uav2", "uav3"], strict=True))]
+        coords = [n.link for n in nodes]
+        tasks += [tg.create_task(n.run()) for n in nodes]
         proc = await spawn_ready_peer(
             FROZEN_AGENT, endpoint(ports[3]), endpoint(ports[0]), str(LEASE_S)
         )

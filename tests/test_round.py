@@ -8,13 +8,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from agent.mission.config import load_mission
 from agent.protocol.round import (
     allocate_around,
-    clip_from,
     decide,
     fleet_targets,
     member_targets,
@@ -31,17 +28,6 @@ MISSION = load_mission(ROOT / "mission_configs" / "paper-4uav.yaml")
 def _announce(snaps: list[MemberSnapshot], epoch: int = 2) -> EpochAnnounce:
     members = tuple(s.uav for s in snaps)
     return EpochAnnounce(epoch, members[0], members, tuple(snaps), seed=7, start_in_s=0.5)
-
-
-@settings(max_examples=60, deadline=None, derandomize=True)
-@given(t0=st.floats(-10, 400), speed=st.floats(1, 20))
-def test_clip_keeps_the_future_exactly(t0: float, speed: float) -> None:
-    traj = Trajectory("a", np.array([[0, 0, 30], [300, 100, 30], [600, -50, 30], [900, 0, 30]],
-                                    dtype=float), speed_m_s=speed, depart_s=5.0)
-    clipped = clip_from(traj, t0)
-    for t in np.linspace(max(t0, traj.depart_s), traj.arrive_s + 10, 40):
-        np.testing.assert_allclose(clipped.position_at(float(t)), traj.position_at(float(t)),
-                                   atol=1e-6)
 
 
 def test_flying_uavs_keep_their_channel_and_the_rest_is_optimal() -> None:

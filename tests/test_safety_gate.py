@@ -12,7 +12,6 @@ from hypothesis import strategies as st
 from agent.autopilot.mission_items import GeoPoint, as_transmitted, trajectory_to_items
 from agent.autopilot.safety_gate import ApprovedMission, GateResult, UploadLimits, check_mission
 from agent.errors import UnsafeMission
-from agent.protocol.round import clip_from
 from planners.scene import Channel, Geofence, Scene, Threat, Trajectory
 
 ORIGIN = GeoPoint(lat=47.397742, lon=8.545594, alt=488.0)
@@ -120,7 +119,7 @@ def test_following_a_ghost_the_in_flight_mission_is_checked_from_its_first_item_
     mine = _traj(lane)
     ghost = Trajectory("uav2", np.array([(28.0, -300.0, 30.0), (1228.0, -300.0, 30.0)]),
                        speed_m_s=ghost_speed_m_s)
-    flown = clip_from(mine, 1.5)
+    flown = mine.clip_from(1.5)
     old = check_mission(SCENE, flown, None, [ghost], ORIGIN)
     windowed = check_mission(SCENE, flown, None, [ghost], ORIGIN, separation_from_s=1.5)
     whole = check_mission(SCENE, mine, None, [ghost], ORIGIN, separation_from_s=0.0)

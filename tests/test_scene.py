@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from planners.scene import Channel, Trajectory
 
@@ -30,3 +32,14 @@ def test_trajectory_is_read_only_and_validated() -> None:
 
 def test_channel_midpoint() -> None:
     assert Channel("top", ((700.0, 200.0), (700.0, 500.0))).midpoint == (700.0, 350.0)
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(t0=st.floats(-10, 400), speed=st.floats(1, 20))
+def test_clip_keeps_the_future_exactly(t0: float, speed: float) -> None:
+    traj = Trajectory("a", np.array([[0, 0, 30], [300, 100, 30], [600, -50, 30], [900, 0, 30]],
+                                    dtype=float), speed_m_s=speed, depart_s=5.0)
+    clipped = traj.clip_from(t0)
+    for t in np.linspace(max(t0, traj.depart_s), traj.arrive_s + 10, 40):
+        np.testing.assert_allclose(clipped.position_at(float(t)), traj.position_at(float(t)),
+                                   atol=1e-6)

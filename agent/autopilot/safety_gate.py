@@ -37,7 +37,6 @@ from agent.autopilot.mission_items import (
     trajectory_to_items,
 )
 from agent.errors import UnsafeMission
-from agent.protocol.round import clip_from
 from planners.safety import check_trajectory
 from planners.scene import Channel, Scene, Trajectory
 
@@ -199,8 +198,8 @@ def check_mission(
         home_amsl_m: the vehicle's home altitude [m AMSL]; defaults to ``origin.alt``.
         limits: the vehicle's limits.
         separation_from_s: check separation only from this time on (None: all time), both
-            sides clipped there (``agent.protocol.round.clip_from``). For an in-flight mission whose
-            first item lies ahead of the vehicle, or a plan whose departure has passed: before
+            sides clipped there (``planners.scene.Trajectory.clip_from``). For an in-flight mission
+            whose first item lies ahead of the vehicle, or a plan whose departure has passed: before
             that time the vehicle is elsewhere (on its way to the first item, or flying its
             previous mission), and a clipped obstacle would be compared with a past position,
             a phantom conflict.
@@ -219,8 +218,8 @@ def check_mission(
     else:
         t0 = separation_from_s
         violations = check_trajectory(scene, trajectory, channel, []) + tuple(
-            v for v in check_trajectory(scene, clip_from(trajectory, t0), None,
-                                        [clip_from(o, t0) for o in others if o.until_s >= t0])
+            v for v in check_trajectory(scene, trajectory.clip_from(t0), None,
+                                        [o.clip_from(t0) for o in others if o.until_s >= t0])
             if v.kind == "separation")
     findings = [GateFinding(v.kind, v.detail) for v in violations]
     items = as_transmitted(

@@ -8,9 +8,8 @@ import sys
 from pathlib import Path
 
 from agent.mission.config import MissionError, load_mission
-from agent.swarm import keys
 from agent.swarm.bus import Bus, BusConfig, BusError
-from agent.swarm.messages import Go, encode
+from agent.swarm.go import publish_go
 
 __all__ = ["add_arguments", "run"]
 
@@ -25,17 +24,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 async def send_go(mission_name: str, bus_config: BusConfig, repeat_s: float) -> None:
-    """Publish the go a few times over ``repeat_s`` (Zenoh pub/sub keeps no history)."""
+    """Open a session and publish the go for ``repeat_s`` (:func:`agent.swarm.go.publish_go`)."""
     async with Bus.open(bus_config) as bus:
-        payload = encode(Go(mission_name))
-        key = keys.go(mission_name)
-        loop = asyncio.get_running_loop()
-        end = loop.time() + repeat_s
-        while True:
-            bus.publish(key, payload)
-            if loop.time() >= end:
-                break
-            await asyncio.sleep(0.25)
+        await publish_go(bus, mission_name, repeat_s=repeat_s)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from agent.protocol.round import clip_from, commit_trajectory
+from agent.protocol.round import commit_trajectory
 from agent.swarm.messages import PlanCommit
 from planners.geometry import point_segment_distance
 from planners.safety import min_separation
@@ -159,7 +159,7 @@ def reaction_obstacles(
 
     Args:
         flights: (commit, shift onto the current plan clock [s]) pairs.
-        from_s: when the own plan's separation check starts (see ``clip_from``).
+        from_s: when the own plan's separation check starts (see ``Trajectory.clip_from``).
         until_s: now + the reaction horizon [s]; a moving flight gone by ``from_s`` is left out.
     """
     out = []
@@ -170,7 +170,7 @@ def reaction_obstacles(
             continue
         limited = Trajectory(traj.uav_id, traj.waypoints, speed_m_s=traj.speed_m_s,
                              depart_s=traj.depart_s, until_s=math.inf if parked else until_s)
-        out.append(clip_from(limited, from_s))
+        out.append(limited.clip_from(from_s))
     return out
 
 
@@ -232,11 +232,11 @@ def escape_obstacles(
     A UAV already within d_s of a higher-priority plan or a ghost at its departure has no
     legal plan, and flying on (its old plan) keeps converging. The escape plan must keep d_s
     from them from ``open_s`` (a few seconds after departure) on, and from where they will be
-    then even before (``clip_from`` holds them there), so it turns away from their path at
-    once; until ``open_s`` the distance is what it is.
+    then even before (``Trajectory.clip_from`` holds them there), so it turns away from their path
+    at once; until ``open_s`` the distance is what it is.
     """
     ids = set(too_close)
-    return [clip_from(o, open_s) if o.uav_id in ids else o for o in obstacles]
+    return [o.clip_from(open_s) if o.uav_id in ids else o for o in obstacles]
 
 
 def escape_deadline(
@@ -266,5 +266,5 @@ def commits_conflict(own: PlanCommit, other: PlanCommit, safe_distance_m: float)
 def plan_conflicts(own: Trajectory, other: PlanCommit, safe_distance_m: float) -> bool:
     """:func:`commits_conflict` for a plan not committed yet."""
     t0_s = max(own.depart_s, other.depart_s)
-    d_m, _ = min_separation(clip_from(own, t0_s), clip_from(commit_trajectory(other), t0_s))
+    d_m, _ = min_separation(own.clip_from(t0_s), commit_trajectory(other).clip_from(t0_s))
     return d_m < safe_distance_m

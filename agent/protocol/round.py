@@ -245,23 +245,5 @@ def reach_after(traj: Trajectory, t0_s: float, point: Point2) -> float:
     it later (PSO makes such loops to lose time), and a vehicle that passed within 5 m on the
     way out was taken to have arrived; nothing then watched it fly the loop 13 s late, across
     a lower UAV parked at its slot (0.44 m, 20 UAVs at x1)."""
-    rest = clip_from(traj, t0_s).waypoints[:, :2]
+    rest = traj.clip_from(t0_s).waypoints[:, :2]
     return float(np.max(np.hypot(rest[:, 0] - point[0], rest[:, 1] - point[1])))
-
-
-def clip_from(traj: Trajectory, t0_s: float) -> Trajectory:
-    """``traj`` from time ``t0_s`` on: its position then becomes the first waypoint.
-
-    An in-flight plan says nothing about the time before its departure, when the UAV was still
-    flying its previous plan; a check over all time would count conflicts in the past (peers
-    passing the new start point before the UAV got there). Clipping every obstacle at the own
-    departure compares only what is still to come. Unchanged if it departs after ``t0_s``.
-    """
-    if t0_s <= traj.depart_s:
-        return traj
-    times = traj.times()
-    later = times > t0_s
-    head = traj.position_at(t0_s)
-    waypoints = np.vstack((head, traj.waypoints[later])) if later.any() else np.vstack((head, head))
-    return Trajectory(traj.uav_id, waypoints, speed_m_s=traj.speed_m_s, depart_s=t0_s,
-                      until_s=traj.until_s)

@@ -10,10 +10,13 @@ logs line up sample by sample.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
-__all__ = ["MissionClock"]
+from agent.protocol.epoch import EpochMachine
+
+__all__ = ["MissionClock", "PlanClocks"]
 
 
 @dataclass(frozen=True)
@@ -34,3 +37,44 @@ class MissionClock:
     def wall_s(self, sim_s: float) -> float:
         """A span of mission-clock seconds as wall-clock seconds (for sleeps and timeouts)."""
         return sim_s / self.speedup
+
+
+class PlanClocks:
+    """One agent's two clocks: the protocol clock and the current epoch's plan clock.
+
+    The protocol runs on wall seconds (plus this agent's skew), never sped up; plans run on the
+    *epoch's plan clock*, whose zero is ``start_in_s`` after this agent received the
+    announcement, counted in mission seconds (``speedup`` times faster in ``sim``). No absolute
+    time is compared between agents, so skewed system clocks are harmless.
+    """
+
+    def __init__(self, clock: MissionClock, machine: EpochMachine) -> None:
+        self.mission = clock
+        self._machine = machine
+
+    @property
+    def speedup(self) -> float:
+        """Mission seconds per wall second."""
+        return self.mission.speedup
+
+    def proto_now(self) -> float:
+        """Protocol clock [s]: wall seconds (plus this agent's skew), never sped up."""
+        return self.mission.now_s() / self.mission.speedup
+
+    def plan_s(self, proto_s: float) -> float:
+        """A protocol-clock instant on the current epoch's plan clock [mission s]; -inf before
+        the first epoch."""
+        cur = self._machine.current
+        if cur is None:
+            return -math.inf
+        return (proto_s - self._machine.plan_starts_s[cur.epoch]) * self.mission.speedup
+
+    def plan_now(self) -> float:
+        """Current epoch's plan clock [mission s]; -inf before the first epoch."""
+        return self.plan_s(self.proto_now())
+
+    def shift_to_current(self, epoch: int) -> float | None:
+        """Add to a time on ``epoch``'s plan clock to get the current one's [mission s]; None
+        for an epoch this agent never adopted."""
+        offset = self._machine.plan_offset_s(epoch)
+        return None if offset is None else offset * self.mission.speedup

@@ -1,24 +1,27 @@
-"""The swarm link: the bus, membership, decoder and epoch machine wired together for one agent.
+"""The swarm link: bus, membership, decoder and epoch machine wired once, for one agent.
 
-The agent (planning, vehicle) sees only this component's API:
+Everything a UAV hears from its peers and says to them passes here, and nowhere else:
 
-* ``update_own(...)``: its latest own state; published as State every ``state_period_s``.
-* ``events()``: what it must act on: :class:`~agent.protocol.epoch.Adopt` (run the allocation,
-  ``publish_digest``, plan), :class:`~agent.protocol.epoch.Replan`, membership events, digest
-  mismatches, duplicate ids, and the operator's :class:`~agent.swarm.messages.Go`.
-* ``publish_digest(...)``, ``publish_commit(...)`` (after ``round.commit(...)``).
-* ``commit_check``: the mission's own plausibility check of a peer's commit (e.g. inside the
-  geofence); a commit it objects to is dropped (``impossible_trajectory``).
-* ``states`` (latest State per UAV), ``last_commits`` (latest commit per UAV, any epoch: the
-  ghosts of lost peers), ``drops`` (every rejected message, per reason).
+* in: every sample passes the strict decoder, then the epoch machine; what either rejects is
+  dropped, counted (``drops``) and logged as a ``dropped`` event, and never reaches the
+  planner. Peers' States are kept with their time of arrival (``peers``), their commits as
+  the latest per UAV (``last_commit``, any epoch), the ghosts of lost peers (``ghosts``) and
+  the recent commits per epoch (``commit_log``: what a lower-priority member may still fly);
+* out: the own State (full rate while busy, one per ``IDLE_STATE_PERIOD_S`` while idle, at
+  once on a status or epoch change and on every join), the epoch announcements when this
+  agent is the announcer, its digest and its commits;
+* health: a transport that Zenoh left half-open is noticed and the session reopened
+  (:meth:`SwarmLink._heal`).
 
-Everything received passes the strict decoder, then the epoch machine; anything either rejects
-is counted and never reaches the planner.
+What the agent must act on arrives through a :class:`LinkListener` (synchronously, on the
+loop): an adopted epoch, a replan trigger, a peer's State or commit, a launch input.
+:class:`QueueListener` turns those calls into an event stream for tools and tests.
 
-CPU: States are the only frequent traffic (every member, every ``state_period_s``); they are
-drained from a Zenoh ring in batches at the poll period instead of waking the loop per sample.
-Announcements, digests and commits are delivered at once. The own State is also sent at once on
-every membership change, so that the announcer's snapshot is fresh and a joiner is known.
+CPU: States are the only frequent traffic (95 a second at 20 UAVs in flight); they are drained
+from a Zenoh ring in batches instead of one loop wake-up per sample. Membership events drain it
+first, so a State is never handled after the loss or join that followed it, and for
+``ANSWER_S`` after one the ring is drained at the fast rate: peers answer a new token with
+their State at once, and the launch waits for those answers.
 """
 
 from __future__ import annotations
@@ -26,9 +29,11 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import math
 import time
-from collections.abc import AsyncIterator, Callable, Mapping
-from dataclasses import dataclass, replace
+from collections.abc import AsyncIterator, Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, Protocol
 
 from agent.protocol.epoch import (
     Action,
@@ -41,9 +46,10 @@ from agent.protocol.epoch import (
     Replan,
     Republish,
 )
+from agent.protocol.horizon import CommitLog
+from agent.runtime.events import EventLog
 from agent.swarm import keys
-from agent.swarm.bus import Bus, new_instance_id
-from agent.swarm.keys import Topic
+from agent.swarm.bus import Bus, Mailbox, new_instance_id
 from agent.swarm.membership import Membership, MembershipEvent
 from agent.swarm.messages import (
     AllocationDigest,
@@ -62,308 +68,595 @@ from agent.swarm.messages import (
     encode,
 )
 
-__all__ = ["Coordinator", "DuplicateId", "Event", "SnapshotFn", "dead_reckoning", "give_go"]
+__all__ = [
+    "IDLE",
+    "IDLE_STATE_PERIOD_S",
+    "READY",
+    "LinkEvent",
+    "LinkListener",
+    "OwnReport",
+    "Peer",
+    "QueueListener",
+    "SwarmLink",
+    "dead_reckoning",
+]
 
 log = logging.getLogger("agent.runtime.link")
 
-_AIRBORNE = frozenset({Status.TAKING_OFF, Status.FLYING, Status.HOLDING, Status.ARRIVED})
-
+READY = frozenset({Status.JOINING, Status.HOLDING, Status.FLYING, Status.ARRIVED})
+"""Statuses of agents that take part in planning rounds."""
+IDLE = frozenset({Status.WAITING, Status.HOLDING, Status.ARRIVED})
+"""Statuses in which nothing moves but the State's sequence number."""
+_AT_ONCE = (keys.Topic.EPOCH, keys.Topic.ALLOC, keys.Topic.PLAN)
+"""Topics handled as they arrive; States are drained in batches (``_receive_states``)."""
+TICK_S = 0.1
+"""Epoch timers are polled this often (the machine asks >= 10 Hz; pending announcements are
+polled exactly when due, see ``_tick``), and States drained while busy [s, wall]."""
+_IDLE_POLL_S = 1.0
+"""Tick period while not taking part in rounds (waiting, taking off) [s, wall]."""
+IDLE_STATE_PERIOD_S = 2.0
+"""State period while idle (waiting, holding, arrived): nothing in it moves but the sequence
+number; a change of status, epoch or vehicle link goes out at once, and liveliness does not
+depend on it. Every State costs each of 19 peers a Zenoh delivery and a decode
+(``python -m bench.idle``, see the README). With 5 s two 20-UAV runs at x1 fell apart
+(vehicle links and Zenoh peers lost, load 66-96); the cause is not proven (the announcer
+extrapolated idle States up to 5 s old, fixed in ``_snapshot``), so 2 s again [s, wall]."""
+_IDLE_DRAIN_S = 0.5
+"""States are drained this often while idle: the peers' idle States change nothing but their
+sequence numbers, and joins and losses drain at once [s, wall]."""
+ANSWER_S = 2.0
+"""How long after a join or loss States are drained at the fast rate [s, wall]."""
+_STATE_RING = 1024
+"""States kept between two drains (the oldest go first): 0.5 s of 100 peers at 20 Hz."""
 _MAX_INSTANCES = 8
 """Agent instances remembered per UAV id (duplicate detection)."""
+_RESUME_GAP_S = 1.0
+"""A tick this much later than its period means the process was stopped [s, wall]."""
+_AIRBORNE_UP_M = 2.0
+"""A peer reporting more than this above the origin is in the air [m]."""
+
+
+@dataclass
+class Peer:
+    """A peer's latest State and when it arrived."""
+
+    state: State
+    received_s: float
+    """Protocol clock when it arrived [s]."""
+
+
+class LinkListener(Protocol):
+    """What the agent is told by its link, synchronously on the loop (none may block)."""
+
+    def on_adopt(self, adopt: Adopt) -> None:
+        """A new epoch is adopted: run the round's decisions, publish the digest, plan."""
+
+    def on_round_changed(self, replan: Replan | None) -> None:
+        """The round's commits changed: a higher-priority conflict (``replan``), or any
+        accepted commit while taking part (None)."""
+
+    def on_peer_state(self, state: State, now_s: float) -> None:
+        """A peer's State was recorded while this agent takes part in rounds."""
+
+    def on_peer_commit(self, commit: PlanCommit, accepted: bool) -> None:
+        """A peer's commit arrived (``accepted``: it is now that peer's latest)."""
+
+    def on_membership(self, event: MembershipEvent) -> None:
+        """A token appeared or went (after the link itself recorded it)."""
+
+    def on_go(self, go: Go) -> None:
+        """The operator's go (reported once)."""
+
+    def on_launch_input(self) -> None:
+        """Something that can make the launch due: a token, a peer's new status, the go."""
+
+
+LinkEvent = Adopt | Replan | MembershipEvent | Go
+
+
+class QueueListener:
+    """A :class:`LinkListener` that queues adoptions, replans, membership events and the go,
+    for tools and tests (``events()``)."""
+
+    def __init__(self) -> None:
+        self._queue: asyncio.Queue[LinkEvent] = asyncio.Queue()
+
+    def on_adopt(self, adopt: Adopt) -> None:
+        self._queue.put_nowait(adopt)
+
+    def on_round_changed(self, replan: Replan | None) -> None:
+        if replan is not None:
+            self._queue.put_nowait(replan)
+
+    def on_peer_state(self, state: State, now_s: float) -> None:
+        pass
+
+    def on_peer_commit(self, commit: PlanCommit, accepted: bool) -> None:
+        pass
+
+    def on_membership(self, event: MembershipEvent) -> None:
+        self._queue.put_nowait(event)
+
+    def on_go(self, go: Go) -> None:
+        self._queue.put_nowait(go)
+
+    def on_launch_input(self) -> None:
+        pass
+
+    async def events(self) -> AsyncIterator[LinkEvent]:
+        """What the link reported, in order."""
+        while True:
+            yield await self._queue.get()
 
 
 @dataclass(frozen=True)
-class DuplicateId:
-    """Two agent processes publish under one UAV id; plans computed with it are suspect."""
+class OwnReport:
+    """What the own vehicle says, for the own State and the own snapshot."""
 
-    uav: str
-    instances: tuple[str, ...]
-
-
-Event = Adopt | Replan | DigestMismatch | MembershipEvent | DuplicateId | Go
-
-SnapshotFn = Callable[
-    [tuple[str, ...], Mapping[str, State], float], Mapping[str, MemberSnapshot] | None
-]
-"""(members, latest states, start_in_s) -> a snapshot per member, or None to wait."""
-
-
-def dead_reckoning(
-    members: tuple[str, ...], states: Mapping[str, State], start_in_s: float
-) -> Mapping[str, MemberSnapshot] | None:
-    """Each member where its velocity takes it by the plan start; None until all have reported."""
-    if any(m not in states for m in members):
-        return None
-    out: dict[str, MemberSnapshot] = {}
-    for m in members:
-        s = states[m]
-        p, v = s.position_enu, s.velocity_enu
-        pos: Vec3 = (p[0] + v[0] * start_in_s, p[1] + v[1] * start_in_s, p[2] + v[2] * start_in_s)
-        out[m] = MemberSnapshot(m, pos, v, s.status in _AIRBORNE)
-    return out
+    position_enu: Vec3 | None
+    """[m]; None before the first position fix."""
+    velocity_enu: Vec3 = (0.0, 0.0, 0.0)
+    """[m/s]."""
+    geodetic: Vec3 | None = None
+    """(lat [deg], lon [deg], alt AMSL [m])."""
+    battery_fraction: float = 1.0
+    vehicle_link_up: bool = True
+    airborne: bool = False
+    position_age_s: float = 0.0
+    """How old the position sample is [s, wall]: a silent link freezes it."""
 
 
-class Coordinator:
-    """One agent's side of the swarm protocol over an open :class:`~agent.swarm.bus.Bus`."""
+def dead_reckoning(peer: Peer, now_s: float, ahead_s: float, speedup: float,
+                   channel: str) -> MemberSnapshot:
+    """Where a peer will be ``ahead_s`` protocol seconds from now, from its latest State.
+
+    An idle peer (waiting, holding, arrived) hovers: its State can be an idle period old, and
+    the velocity it carries was the vehicle's at a status change, not since.
+    """
+    pos, vel = peer.state.position_enu, peer.state.velocity_enu
+    if peer.state.status in IDLE:
+        vel = (0.0, 0.0, 0.0)
+    dt = (ahead_s + now_s - peer.received_s) * speedup
+    predicted = (pos[0] + vel[0] * dt, pos[1] + vel[1] * dt, pos[2])
+    return MemberSnapshot(peer.state.uav, predicted, vel, pos[2] > _AIRBORNE_UP_M, channel)
+
+
+class SwarmLink:
+    """One agent's side of the swarm protocol over an open :class:`~agent.swarm.bus.Bus`.
+
+    ``run()`` until cancelled. ``status`` says whether this agent takes part in rounds (the
+    statuses in :data:`READY`) and how often it publishes its State.
+    """
 
     def __init__(
         self,
         bus: Bus,
         mission: str,
         uav: str,
-        params: EpochParams | None = None,
         *,
-        instance: str | None = None,
-        state_period_s: float = 0.5,
-        poll_period_s: float = 0.1,
-        snapshot: SnapshotFn = dead_reckoning,
+        listener: LinkListener,
+        own: Callable[[], OwnReport],
+        status: Callable[[], Status],
+        params: EpochParams | None = None,
         conflicts: Callable[[PlanCommit, PlanCommit], bool] | None = None,
         limits: Limits | None = None,
         commit_check: Callable[[PlanCommit], str | None] | None = None,
         clock: Callable[[], float] = time.monotonic,
+        speedup: float = 1.0,
+        events: EventLog | None = None,
+        state_rate_hz: float = 2.0,
+        lease_s: float = 1.0,
+        instance: str | None = None,
+        on_resume: Callable[[float], None] | None = None,
     ) -> None:
         self.bus = bus
         self.mission = keys.validate_id(mission, "mission")
-        self.uav = keys.validate_id(uav, "uav id")
+        self.me = keys.validate_id(uav, "uav id")
         self.instance = instance or new_instance_id()
-        self.machine = (
-            EpochMachine(uav, params)
-            if conflicts is None
-            else EpochMachine(uav, params, conflicts=conflicts)
-        )
-        self.membership = Membership(bus, mission, uav, self.instance, clock)
+        self.listener = listener
+        self._own = own
+        self._status = status
+        self._commit_check = commit_check
+        self.clock = clock
+        self._speedup = speedup
+        self.events = events
+        self.state_period_s = 1.0 / state_rate_hz
+        self.lease_s = lease_s
         self.decoder = Decoder(mission, limits)
         self.drops: DropCounter = self.decoder.drops
-        self.states: dict[str, State] = {}
-        self.last_commits: dict[str, PlanCommit] = {}
-        self._state_period_s = state_period_s
-        self._poll_period_s = poll_period_s
-        self._snapshot = snapshot
-        self._commit_check = commit_check
-        self._clock = clock
-        self._events: asyncio.Queue[Event] = asyncio.Queue()
-        self._own = State(
-            uav, self.instance, (0.0, 0.0, 0.0), None, (0.0, 0.0, 0.0), 1.0, Status.STARTING, 0,
-            "", False,
-        )  # fmt: skip
-        self._seq = 0
-        self._instances: dict[str, set[str]] = {}
-        self._wake = asyncio.Event()
-        self._state_due = False
-        self.go_received = False
-        """The operator's go has arrived (reported once as an event)."""
+        self.machine = (EpochMachine(uav, params) if conflicts is None
+                        else EpochMachine(uav, params, conflicts=conflicts))
+        self.membership = Membership(bus, mission, uav, self.instance, clock=clock)
         self.membership.listen(self._on_membership)
+        self.peers: dict[str, Peer] = {}
+        self.last_commit: dict[str, PlanCommit] = {}
+        """Latest commit per UAV (the own included), any epoch."""
+        self.ghosts: dict[str, PlanCommit] = {}
+        """Lost members' last commits: obstacles until they are members again."""
+        self.commit_log = CommitLog()
+        """Recent commits per peer and epoch: what lower-priority members may be flying."""
+        self.joined_s: dict[str, float] = {}
+        """When each peer's token last appeared [s, protocol clock]."""
+        self.excluded_s: float | None = None
+        """When an announcement without this UAV arrived, since the last epoch adopted."""
+        self.go_received = False
+        self._instances: dict[str, set[str]] = {}
+        """Agent instances seen per UAV id in States (a second one: a duplicate id)."""
+        self._seq = 0
+        self._states: Mailbox | None = None
+        self._answers_until_s = 0.0
+        """Until then States are drained at the fast rate (answers to a token) [s, monotonic]."""
+        self._drain_wake = asyncio.Event()
+        """Ends the drain loop's wait (a membership event: answers are coming)."""
+        self._state_busy = asyncio.Event()
+        """Set when this agent may stop being idle (a status, an epoch): State at full rate."""
+        self._last_tick_s: float | None = None
+        self._on_resume = on_resume
+        """Called with the gap [s] when the loop was paused (the process was stopped)."""
 
-    # ------------------------------------------------------------------ agent-facing
+    @classmethod
+    def standalone(cls, bus: Bus, mission: str, uav: str, position_enu: Vec3 = (0.0, 0.0, 0.0),
+                   **options: Any) -> tuple[SwarmLink, QueueListener]:
+        """A link whose UAV hovers at ``position_enu`` and takes part in rounds at once, with
+        a :class:`QueueListener`: the protocol without a vehicle, for tools and tests."""
+        listener = QueueListener()
+        report = OwnReport(position_enu, airborne=position_enu[2] > _AIRBORNE_UP_M)
+        link = cls(bus, mission, uav, listener=listener, own=lambda: report,
+                   status=lambda: Status.HOLDING, **options)
+        return link, listener
 
-    def update_own(
-        self,
-        position_enu: Vec3,
-        velocity_enu: Vec3,
-        *,
-        geodetic: Vec3 | None = None,
-        battery_fraction: float = 1.0,
-        status: Status = Status.WAITING,
-        vehicle_link_up: bool = True,
-    ) -> None:
-        """Record the own latest state (published with the next State)."""
-        self._own = replace(
-            self._own,
-            position_enu=position_enu,
-            velocity_enu=velocity_enu,
-            geodetic=geodetic,
-            battery_fraction=battery_fraction,
-            status=status,
-            vehicle_link_up=vehicle_link_up,
-        )
-        self.states[self.uav] = self._own
+    # ------------------------------------------------------------------ views
+
+    @property
+    def ready(self) -> bool:
+        """Whether this agent takes part in planning rounds now."""
+        return self._status() in READY
 
     @property
     def duplicate_ids(self) -> frozenset[str]:
-        """UAV ids claimed by more than one agent process (by tokens or by States)."""
+        """UAV ids claimed by more than one agent process, by tokens or by States."""
         by_state = {u for u, inst in self._instances.items() if len(inst) > 1}
         return frozenset(by_state) | self.membership.duplicates
 
-    async def events(self) -> AsyncIterator[Event]:
-        """Everything the agent must act on, in order."""
-        while True:
-            yield await self._events.get()
+    def duplicated(self, uav: str) -> bool:
+        """Two agents claim ``uav`` (two liveliness tokens): nobody plans with it, and if it
+        is this UAV's id, this agent neither announces, adopts, launches nor uploads."""
+        return uav in self.membership.duplicates
 
-    def publish_digest(self, digest: str, allocation: Mapping[str, str]) -> None:
-        """Publish the own allocation digest for the current epoch."""
-        cur = self.machine.current
-        if cur is None:
-            raise RuntimeError("no epoch adopted yet")
+    def participants(self) -> set[str]:
+        """Live peers that take part in rounds: the members of the next epoch besides this."""
+        live, dup = self.membership.live, self.membership.duplicates
+        return {u for u in live
+                if u != self.me and u not in dup and u in self.peers
+                and self.peers[u].state.status in READY}
+
+    def snapshot(self, uav: str, ahead_s: float) -> MemberSnapshot | None:
+        """Where ``uav`` will be ``ahead_s`` protocol seconds from now, from its latest State
+        (the own from the vehicle)."""
+        flying = self.last_commit.get(uav)
+        channel = flying.channel if flying is not None else ""
+        if uav == self.me:
+            own = self._own()
+            if own.position_enu is None:
+                return None
+            # a silent link freezes the last sample: dead-reckon over its age as for a peer
+            pos, vel = own.position_enu, own.velocity_enu
+            dt = (ahead_s + own.position_age_s) * self._speedup
+            return MemberSnapshot(self.me, (pos[0] + vel[0] * dt, pos[1] + vel[1] * dt, pos[2]),
+                                  vel, own.airborne, channel)
+        peer = self.peers.get(uav)
+        if peer is None:
+            return None
+        return dead_reckoning(peer, self.clock(), ahead_s, self._speedup, channel)
+
+    # ------------------------------------------------------------------ out
+
+    def publish(self, topic: keys.Topic,
+                msg: State | EpochAnnounce | AllocationDigest | PlanCommit) -> None:
+        self.bus.publish(keys.uav_key(self.mission, topic, self.me), encode(msg))
+
+    def publish_state_now(self) -> None:
+        """The own State at once, and the full rate from now (a status or epoch changed)."""
+        self._state_busy.set()
+        self.publish(keys.Topic.STATE, self._next_state())
+
+    def publish_digest(self, epoch: int, digest: str, allocation: dict[str, str]) -> None:
+        """The own allocation digest for ``epoch``, to the peers and to the own machine."""
+        self.publish(keys.Topic.ALLOC, AllocationDigest(
+            epoch, self.me, digest, tuple(sorted(allocation.items()))))
         self._act(self.machine.set_own_digest(digest))
-        msg = AllocationDigest(cur.epoch, self.uav, digest, tuple(sorted(allocation.items())))
-        self.bus.publish(keys.uav_key(self.mission, Topic.ALLOC, self.uav), encode(msg))
 
     def publish_commit(self, commit: PlanCommit) -> None:
-        """Publish a commit made with ``round.commit(...)``."""
-        self.last_commits[self.uav] = commit
-        self.bus.publish(keys.uav_key(self.mission, Topic.PLAN, self.uav), encode(commit))
+        """The own commit (made with the round's ``commit(...)``)."""
+        self.last_commit[self.me] = commit
+        self.publish(keys.Topic.PLAN, commit)
 
-    # ------------------------------------------------------------------ machinery
+    def feed_live(self) -> None:
+        """The live set to the machine (only while taking part in rounds)."""
+        if self.ready:
+            self._act(self.machine.notify_live(self.participants(), self.clock()))
+
+    def emit(self, kind: str, **fields: object) -> None:
+        if self.events is not None:
+            self.events.emit(kind, **fields)
+
+    # ------------------------------------------------------------------ in
 
     def _on_membership(self, event: MembershipEvent) -> None:
-        self._events.put_nowait(event)
-        self._act(self.machine.notify_live(self.membership.live, self._clock()))
-        # Tell everyone at once where we are: the announcer's snapshot for the new epoch is
-        # built from these States, so they should be fresh (and a joiner's first one arrive).
-        self._state_due = True
-        self._wake.set()
+        self._drain_states()  # what the peer said before it came or went comes first
+        self._answers_until_s = time.monotonic() + ANSWER_S
+        self._drain_wake.set()  # the fast rate from now, not after the idle period under way
+        kind = {"join": "member_joined", "loss": "member_lost", "duplicate": "duplicate_id"}
+        self.emit(kind[event.kind], uav=event.uav)
+        self.listener.on_membership(event)
+        if event.kind == "duplicate":
+            log.error("%s: two agents claim UAV id %s: it takes no part in planning until one "
+                      "leaves", self.me, event.uav)
+        if event.kind == "join":
+            self.joined_s[event.uav] = self.clock()
+        if event.kind == "loss" and event.uav in self.last_commit:
+            self.ghosts[event.uav] = self.last_commit[event.uav]
+        # A join keeps the ghost: the UAV flies that plan until it is a member (see the
+        # agent's adoption).
+        if event.kind == "loss":
+            self.peers.pop(event.uav, None)
+        if event.kind == "join" and event.uav != self.me and self._status() is not Status.STARTING:
+            # The joiner decides from the peers' States whether the swarm is flying (it joins
+            # from the ground) or not (it waits for the launch): tell it now, not in a period.
+            self.publish(keys.Topic.STATE, self._next_state())
+        self.listener.on_launch_input()
+        self.feed_live()
 
-    def _act(self, actions: list[Action]) -> None:
-        for a in actions:
-            if isinstance(a, Drop):
-                self.drops.add(a.reason)
-                log.debug("%s: dropped (%s) %s", self.uav, a.reason, a.detail)
-            elif isinstance(a, AnnounceDue):
-                self._announce(a)
-            elif isinstance(a, Republish):
-                self._publish_announce(a.announce)
-            else:
-                if isinstance(a, Adopt):
-                    log.info(
-                        "%s: epoch %d by %s, members %s",
-                        self.uav, a.announce.epoch, a.announce.announcer, a.announce.members,
-                    )  # fmt: skip
-                self._events.put_nowait(a)
-
-    def _announce(self, due: AnnounceDue) -> None:
-        snaps = self._snapshot(due.members, self.states, due.start_in_s)
-        if snaps is None:
-            return  # not every member has reported yet: the machine asks again next poll
-        msg = due.build(snaps)
-        self._publish_announce(msg)
-        self._act(self.machine.notify_announce(msg, self._clock()))
-
-    def _publish_announce(self, msg: EpochAnnounce) -> None:
-        self.bus.publish(keys.uav_key(self.mission, Topic.EPOCH, self.uav), encode(msg))
-
-    def _receive(self, msg: Message, now_s: float) -> None:
-        if isinstance(msg, EpochAnnounce):
-            self._act(self.machine.notify_announce(msg, now_s))
-        elif isinstance(msg, State):
-            if msg.uav not in self.states and not self._room_for(msg.uav):
-                self.drops.add(RejectReason.TOO_MANY)  # made-up ids must not grow memory
-                return
-            seen = self._instances.setdefault(
-                msg.uav, {self.instance} if msg.uav == self.uav else set()
-            )
-            if msg.instance not in seen and len(seen) < _MAX_INSTANCES:
-                seen.add(msg.instance)
-                if len(seen) > 1:
-                    self._events.put_nowait(DuplicateId(msg.uav, tuple(sorted(seen))))
-            if msg.uav == self.uav:
-                return  # another process claims our id: never let it overwrite our own state
-            self.states[msg.uav] = msg
-            self._act(self.machine.notify_state(msg, now_s))
-        elif isinstance(msg, AllocationDigest):
-            self._act(self.machine.notify_digest(msg, now_s))
-        elif isinstance(msg, PlanCommit):
-            if msg.uav == self.uav:
-                self.drops.add(RejectReason.SENDER_MISMATCH)  # another process as us
-                return
-            problem = None if self._commit_check is None else self._commit_check(msg)
-            if problem is not None:
-                self.drops.add(RejectReason.IMPOSSIBLE_TRAJECTORY)
-                log.warning("%s: dropped commit of %s: %s", self.uav, msg.uav, problem)
-                return
-            actions = self.machine.notify_commit(msg, now_s)
-            if not any(isinstance(a, Drop) for a in actions):
-                self.last_commits[msg.uav] = msg
-            self._act(actions)
-        elif not self.go_received:  # Go: reported once
-            self.go_received = True
-            self._events.put_nowait(msg)
-
-    def _room_for(self, uav: str) -> bool:
-        """A State of a UAV not yet known is kept if it is live, or while there is room."""
-        return uav in self.membership.live or len(self.states) < self.decoder.limits.max_members
-
-    def _decode_and_receive(self, key: str, payload: bytes) -> None:
-        msg = self.decoder.decode(key, payload)
-        if msg is not None:
-            self._receive(msg, self._clock())
-
-    async def _receive_loop(self) -> None:
-        """The protocol's latency-critical topics, delivered as they arrive."""
+    async def _receive(self) -> None:
+        """Announcements, digests, commits and the go, each handled as it arrives."""
         m = self.mission
-        sub = self.bus.subscribe(
-            keys.topic_all(m, Topic.EPOCH),
-            keys.topic_all(m, Topic.ALLOC),
-            keys.topic_all(m, Topic.PLAN),
-            keys.go(m),
-            remote_only=True,
-        )
+        sub = self.bus.subscribe(*(keys.topic_all(m, t) for t in _AT_ONCE), keys.go(m),
+                                 remote_only=True)
         try:
             async for key, payload in sub:
-                self._decode_and_receive(key, payload)
+                self.accept(key, payload)
         finally:
             sub.close()
 
-    async def _tick_loop(self) -> None:
-        """States (drained in batches: cheap), timers, and the own State."""
-        states = self.bus.mailbox(keys.topic_all(self.mission, Topic.STATE), remote_only=True)
-        next_state_s = 0.0
+    async def _receive_states(self) -> None:
+        """Peers' States, drained from a Zenoh ring every ``TICK_S`` (``_IDLE_DRAIN_S`` while
+        idle) instead of one Python callback and loop wake-up per sample."""
+        self._states = self.bus.mailbox(keys.topic_all(self.mission, keys.Topic.STATE),
+                                        capacity=_STATE_RING, remote_only=True)
         try:
             while True:
-                for key, payload in states.drain():
-                    self._decode_and_receive(key, payload)
-                now_s = self._clock()
-                self._act(self.machine.poll(now_s))
-                if now_s >= next_state_s or self._state_due:
-                    self._state_due = False
-                    next_state_s = now_s + self._state_period_s
-                    self._publish_state()
-                wake_s = min(now_s + self._poll_period_s, next_state_s)
-                deadline_s = self.machine.next_deadline_s()
-                if deadline_s is not None:
-                    wake_s = min(wake_s, deadline_s)
-                self._wake.clear()
+                self._drain_states()
+                slow = self.state_idle() and time.monotonic() >= self._answers_until_s
+                self._drain_wake.clear()
                 with contextlib.suppress(TimeoutError):
-                    async with asyncio.timeout(max(0.0, wake_s - self._clock())):
-                        await self._wake.wait()
+                    async with asyncio.timeout(_IDLE_DRAIN_S if slow else TICK_S):
+                        await self._drain_wake.wait()
         finally:
-            states.close()
+            self._states.close()
+            self._states = None
 
-    def _publish_state(self) -> None:
+    def _drain_states(self) -> None:
+        if self._states is not None:
+            for key, payload in self._states.drain():
+                self.accept(key, payload)
+
+    def accept(self, key: str, payload: bytes) -> None:
+        """One sample from the bus: decoded strictly, or dropped and counted."""
+        msg = self.decoder.decode(key, payload)
+        if msg is None:
+            rejected = self.decoder.last_rejection
+            self.emit("dropped", reason="invalid",
+                       why=str(rejected.reason) if rejected is not None else "", key=key[-64:])
+            return
+        self._on_message(msg)
+
+    def _on_message(self, msg: Message) -> None:
+        now = self.clock()
+        if isinstance(msg, Go):
+            if not self.go_received:
+                self.go_received = True
+                self.emit("go_received")
+                self.listener.on_go(msg)
+                self.listener.on_launch_input()
+            return
+        if isinstance(msg, State):
+            self._on_state(msg, now)
+            return
+        if isinstance(msg, PlanCommit):
+            self._on_commit(msg, now)
+            return
+        if not self.ready:
+            return
+        sender = msg.announcer if isinstance(msg, EpochAnnounce) else msg.uav
+        if self.duplicated(sender) or self.duplicated(self.me):
+            self.emit("dropped", reason="duplicate_id", uav=sender)
+            return
+        if sender == self.me:
+            self._sent_as_me(msg)  # the own messages are not delivered back (remote_only)
+            return
+        if isinstance(msg, EpochAnnounce):
+            actions = self.machine.notify_announce(msg, now)
+            left_out = any(isinstance(a, Drop) and a.reason is RejectReason.NOT_MEMBER
+                           for a in actions)
+            if left_out and self.excluded_s is None and msg.announcer in self.membership.live \
+                    and not self.duplicated(msg.announcer):
+                self.excluded_s = now  # a newer epoch without this UAV (see heal)
+            self._act(actions)
+        elif isinstance(msg, AllocationDigest):
+            self._act(self.machine.notify_digest(msg, now))
+
+    def _sent_as_me(self, msg: Message) -> None:
+        """Another process speaks under this UAV's id: dropped and counted, never acted on."""
+        self.drops.add(RejectReason.SENDER_MISMATCH)
+        self.emit("dropped", reason=str(RejectReason.SENDER_MISMATCH), uav=self.me,
+                  type=type(msg).__name__)
+
+    def _on_state(self, msg: State, now: float) -> None:
+        seen = self._instances.setdefault(msg.uav, {self.instance} if msg.uav == self.me
+                                          else set())
+        if msg.instance not in seen and len(seen) < _MAX_INSTANCES:
+            seen.add(msg.instance)
+            if len(seen) > 1 and msg.uav != self.me:
+                self.emit("duplicate_id", uav=msg.uav, instances=sorted(seen))
+        if msg.uav == self.me:
+            if msg.instance != self.instance:
+                self.emit("duplicate_id", uav=msg.uav)
+            return  # another process claims our id: it never overwrites the own state
+        if self.duplicated(msg.uav):
+            return  # whose State is it? Neither is planned with (nor raises epochs)
+        if msg.uav not in self.peers and not self._room_for(msg.uav):
+            self.drops.add(RejectReason.TOO_MANY)  # made-up ids must not grow memory
+            return
+        was_ready = msg.uav in self.participants()
+        before = self.peers.get(msg.uav)
+        if before is not None and before.state.vehicle_link_up != msg.vehicle_link_up:
+            self.emit("peer_vehicle_link", uav=msg.uav, up=msg.vehicle_link_up)
+        if before is None or before.state.status != msg.status:
+            self.listener.on_launch_input()  # a new peer, or one that took off (swarm flying)
+        self.peers[msg.uav] = Peer(msg, now)
+        if self.ready:
+            self._act(self.machine.notify_state(msg, now))
+            if was_ready != (msg.uav in self.participants()):
+                self.feed_live()
+            self.listener.on_peer_state(msg, now)
+
+    def _room_for(self, uav: str) -> bool:
+        """A State of a UAV not yet known is kept if it is live, or while there is room."""
+        return uav in self.membership.live or len(self.peers) < self.decoder.limits.max_members
+
+    def _on_commit(self, msg: PlanCommit, now: float) -> None:
+        if msg.uav == self.me:
+            self._sent_as_me(msg)
+            return
+        known = self.last_commit.get(msg.uav)
+        newer = known is None or (msg.epoch, msg.revision) > (known.epoch, known.revision)
+        if self.duplicated(msg.uav):  # an obstacle (as a non-member), never a member's
+            if newer:
+                self.last_commit[msg.uav] = msg
+            self.emit("dropped", reason="duplicate_id", uav=msg.uav)
+            return
+        problem = None if self._commit_check is None else self._commit_check(msg)
+        if problem is not None:
+            self.drops.add(RejectReason.IMPOSSIBLE_TRAJECTORY)
+            self.emit("dropped", reason=str(RejectReason.IMPOSSIBLE_TRAJECTORY), uav=msg.uav)
+            log.warning("%s: dropped commit of %s: %s", self.me, msg.uav, problem)
+            return
+        actions = self.machine.notify_commit(msg, now) if self.ready else []
+        accepted = newer and not any(isinstance(a, Drop) for a in actions)
+        if accepted:
+            # a late or replayed (stale-epoch) commit must not become the peer's obstacle
+            self.last_commit[msg.uav] = msg
+            self.commit_log.record(msg, now)
+        self.listener.on_peer_commit(msg, accepted)
+        if self.ready:
+            self._act(actions)
+            self.listener.on_round_changed(None)
+
+    # ------------------------------------------------------------------ protocol actions
+
+    def _act(self, actions: Sequence[Action]) -> None:
+        for action in actions:
+            if isinstance(action, AnnounceDue):
+                if not self.duplicated(self.me):
+                    self._announce(action)
+            elif isinstance(action, Adopt):
+                self.excluded_s = None
+                self._state_busy.set()  # peers see the new digest at the full rate
+                for uav in action.announce.members:
+                    self.ghosts.pop(uav, None)  # a member again: its commits count from now on
+                log.info("%s: epoch %d by %s, members %s", self.me, action.announce.epoch,
+                         action.announce.announcer, action.announce.members)
+                self.listener.on_adopt(action)
+            elif isinstance(action, Republish):
+                self.publish(keys.Topic.EPOCH, action.announce)
+            elif isinstance(action, Replan):
+                self.listener.on_round_changed(action)
+            elif isinstance(action, DigestMismatch):
+                log.error("%s: epoch %d digest of %s differs", self.me, action.epoch, action.uav)
+                self.emit("digest_mismatch", epoch=action.epoch, uav=action.uav)
+            elif isinstance(action, Drop):
+                self.drops.add(action.reason)
+                self.emit("dropped", reason=str(action.reason))
+
+    def _announce(self, due: AnnounceDue) -> None:
+        snaps: dict[str, MemberSnapshot] = {}
+        for uav in due.members:
+            snap = self.snapshot(uav, due.start_in_s)
+            if snap is None:
+                return  # a member's state is missing: the machine asks again at the next poll
+            snaps[uav] = snap
+        announce = due.build(snaps)
+        self.publish(keys.Topic.EPOCH, announce)
+        self._act(self.machine.notify_announce(announce, self.clock()))
+
+    # ------------------------------------------------------------------ State out
+
+    def _next_state(self) -> State:
+        """The own State: the vehicle's report in the protocol's envelope."""
         self._seq += 1
-        epoch, announcer = self.machine.current_id or (0, "")
-        self._own = replace(
-            self._own,
-            epoch=epoch,
-            epoch_announcer=announcer,
-            digest=self.machine.own_digest,
-            seq=self._seq,
+        own = self._own()
+        cur = self.machine.current
+        return State(
+            uav=self.me, instance=self.instance, position_enu=own.position_enu or (0.0, 0.0, 0.0),
+            geodetic=own.geodetic, velocity_enu=own.velocity_enu,
+            battery_fraction=own.battery_fraction, status=self._status(),
+            epoch=cur.epoch if cur is not None else 0, digest=self.machine.own_digest,
+            vehicle_link_up=own.vehicle_link_up, seq=self._seq,
+            epoch_announcer=cur.announcer if cur is not None else "",
         )
-        self.states[self.uav] = self._own
-        self.bus.publish(keys.uav_key(self.mission, Topic.STATE, self.uav), encode(self._own))
+
+    def state_idle(self) -> bool:
+        """Waiting, holding or arrived, and no epoch adopted in the last few seconds."""
+        if self._status() not in IDLE:
+            return False
+        cur = self.machine.current
+        if cur is None:
+            return True
+        since_s = self.clock() - self.machine.plan_starts_s.get(cur.epoch, -math.inf)
+        return since_s > 3 * IDLE_STATE_PERIOD_S
+
+    async def _publish_states(self) -> None:
+        while True:
+            self.publish(keys.Topic.STATE, self._next_state())
+            if not self.state_idle():
+                await asyncio.sleep(self.state_period_s)
+                continue
+            # idle: one State per idle period, but the full rate again as soon as not idle
+            # (a new status or epoch sets the event; no wake-ups in between)
+            self._state_busy.clear()
+            with contextlib.suppress(TimeoutError):
+                async with asyncio.timeout(IDLE_STATE_PERIOD_S):
+                    await self._state_busy.wait()
+
+    # ------------------------------------------------------------------ timers
+
+    async def _tick(self) -> None:
+        while True:
+            # A pending announcement is polled when it falls due, not up to a period late (a
+            # deadline already past was polled and is waiting for something else: no spin).
+            period_s = TICK_S if self.ready else _IDLE_POLL_S
+            due_s = self.machine.next_deadline_s() if self.ready else None
+            wait_s = period_s if due_s is None else due_s - self.clock() + 1e-3
+            await asyncio.sleep(wait_s if 0.0 < wait_s < period_s else period_s)
+            now = self.clock()
+            gap_s = now - self._last_tick_s if self._last_tick_s is not None else 0.0
+            if gap_s > period_s + _RESUME_GAP_S and self._on_resume is not None:
+                self._on_resume(gap_s)
+            self._last_tick_s = now
+            # The live set is fed on every tick, not only on events: a duplicated id that
+            # resolves (one of two tokens goes) changes the participants without an event.
+            # (When ready, feeding it also polls the epoch timers.)
+            self.feed_live()
+
+    # ------------------------------------------------------------------ lifecycle
 
     async def run(self) -> None:
-        """Until cancelled: subscribe, then declare presence, then keep the protocol going."""
+        """Until cancelled: subscribe first (the peers answer the token with their State at
+        once, and Zenoh only sends to subscribers it knows), then the token, then the rest."""
         async with asyncio.TaskGroup() as tg:
-            tg.create_task(self._receive_loop())
-            await asyncio.sleep(0)  # the subscription is declared before the token
-            tg.create_task(self.membership.run())
-            tg.create_task(self._tick_loop())
-
-
-async def give_go(
-    bus: Bus, mission: str, *, timeout_s: float = 10.0, repeat: int = 5, period_s: float = 0.2
-) -> list[str]:
-    """The operator's go (``swarmplan go``): wait for the swarm's agents, then publish Go.
-
-    A put before the route to a peer exists is lost, so this waits until at least one agent's
-    token is visible and then repeats the put (agents report the first Go only). Returns the
-    agents' token keys seen; TimeoutError if none appears within ``timeout_s``.
-    """
-    async with asyncio.timeout(timeout_s):
-        while not (alive := await bus.alive_keys(keys.alive_all(mission), timeout_s=0.5)):
-            await asyncio.sleep(period_s)
-    payload = encode(Go(mission))
-    for _ in range(repeat):
-        bus.publish(keys.go(mission), payload)
-        await asyncio.sleep(period_s)
-    return sorted(alive)
+            tg.create_task(self._receive(), name="receive")
+            tg.create_task(self._receive_states(), name="states")
+            await asyncio.sleep(0)  # both subscriptions are declared before the token
+            tg.create_task(self.membership.run(), name="membership")
+            tg.create_task(self._publish_states(), name="state")
+            tg.create_task(self._tick(), name="tick")

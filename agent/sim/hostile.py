@@ -1,7 +1,7 @@
 """``python -m agent.sim.hostile MISSION UAV --epoch E --other ID --connect EP...``: a rogue peer.
 
 ``sim --hostile UAV@T`` runs this at T: a raw Zenoh session (through :mod:`agent.swarm.bus`, like
-:mod:`agent.sim.go`) joins the swarm and publishes, under ``UAV``'s own keys, a burst of
+:mod:`agent.swarm.go`) joins the swarm and publishes, under ``UAV``'s own keys, a burst of
 messages that every agent must drop and count, none of which may change a plan:
 
 * stale-epoch: an announcement, a digest and a plan commit for epoch ``E - 1`` with ``UAV`` as

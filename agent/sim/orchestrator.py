@@ -7,12 +7,11 @@ listens on its own TCP endpoint and connects to every other agent's (a full mesh
 endpoints, no multicast). All share one clock: ``t_s = speedup * (time.time() - clock_epoch)``.
 
 Sequence: launch vehicles, launch agents, wait until every agent has seen every other fleet UAV
-join, give the go (``python -m agent go``, or :mod:`agent.sim.go` where that is not installed;
-repeated while not every agent reports ``go``), run the fault schedule (times after the go;
-vehicle faults go to the vehicle's control port, and a ``hostile`` fault runs
-:mod:`agent.sim.hostile` against every live agent), redraw the live status, and stop when every
-live UAV has reached its target (its own ``target_reached`` event after its latest plan AND the
-ground truth
+join, give the go (``python -m agent go``, repeated while not every agent reports ``go``), run the
+fault schedule (times after the go; vehicle faults go to the vehicle's control port, and a
+``hostile`` fault runs :mod:`agent.sim.hostile` against every live agent), redraw the live status,
+and stop when every live UAV has reached its target (its own ``target_reached`` event after its
+latest plan AND the ground truth
 within :data:`agent.sim.report.TARGET_TOLERANCE_M` of that plan's target; a vehicle whose agent is
 gone or frozen must have arrived by ground truth too, or come to rest for :data:`SETTLED_S`) and
 no fault is pending, or when ``duration_s`` has passed. Then every process is
@@ -37,7 +36,6 @@ What ``sim`` relies on from the agent runtime (API.md, "Agent runtime <-> sim or
 from __future__ import annotations
 
 import contextlib
-import importlib.util
 import logging
 import math
 import shutil
@@ -384,11 +382,9 @@ class _Run:
         return {str(e.get("uav")) for e in u.events if e.get("kind") == "member_joined"}
 
     def give_go(self, sup: Supervisor) -> None:
-        """Start the go (``swarmplan go``, else :mod:`agent.sim.go`); the fault clock starts now."""
-        if importlib.util.find_spec("agent.cli.go") is not None:
-            argv = [self.opts.python, "-m", "agent", "go", str(self.opts.mission_path.resolve())]
-        else:
-            argv = [self.opts.python, "-m", "agent.sim.go", self.mission.name]
+        """Start the go (``swarmplan go``, as an operator gives it); the fault clock starts
+        now."""
+        argv = [self.opts.python, "-m", "agent", "go", str(self.opts.mission_path.resolve())]
         for u in self.uavs.values():
             argv += ["--connect", u.endpoint]
         self._go_proc = sup.start("go", argv, "go.log")

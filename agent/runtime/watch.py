@@ -1,0 +1,126 @@
+"""Watching the own flight: airborne, target reached, vehicle link, deviation from the plan.
+
+Deviation: off or behind its own plan by more than ``agent.deviation_margin_m``, the agent
+replans from where it will be and commits a new revision; lower-priority members whose plans
+now conflict replan in turn (prioritised planning). A position sample is judged against where
+the plan was when the sample was taken, so a frozen sample (a silent link) is no deviation.
+
+Vehicle link loss: the vehicle flies on with its last mission; the agent says so in its State
+(``vehicle_link_up`` false), plans and uploads nothing until the link is back (its position is
+stale and no upload could land), and the peers keep its last commit as its trajectory. Once the
+link returns it plans afresh from where the vehicle really is.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from agent.autopilot.vehicle import Vehicle
+from agent.mission.config import Mission
+from agent.protocol.round import RoundDecision, reach_after
+from agent.runtime.clock import PlanClocks
+from agent.runtime.events import EventLog
+from agent.runtime.hold import DepartureHold
+from agent.runtime.link import SwarmLink
+from agent.runtime.memory import release_free_memory
+from agent.runtime.ownship import ALT_TOLERANCE_M, Ownship
+from agent.runtime.planning import ARRIVED_M, OwnPlanner, ReplanSignal
+from agent.swarm.messages import Status
+
+__all__ = ["FlightWatch"]
+
+log = logging.getLogger("agent.runtime.watch")
+
+_WATCH_PERIOD_S = 0.2
+_DEVIATION_COOLDOWN_S = 3.0
+"""Shortest time between two deviation replans [s, protocol clock]."""
+_POSITION_STALE_S = 1.0
+"""A position sample older than this says nothing about deviation [s, wall] (PX4 sends 50 Hz)."""
+_TRIM_PERIOD_S = 30.0
+"""How often the heaps' free pages go back to the OS in flight (:mod:`agent.runtime.memory`)."""
+
+
+class FlightWatch:
+    """``run(vehicle)`` until cancelled, from the launch on."""
+
+    def __init__(self, uav: str, mission: Mission, link: SwarmLink, clocks: PlanClocks,
+                 ownship: Ownship, planner: OwnPlanner, hold: DepartureHold, events: EventLog,
+                 replan: ReplanSignal, decision: Callable[[], RoundDecision | None],
+                 set_status: Callable[[Status], None]) -> None:
+        self.me = uav
+        self.mission = mission
+        self.link = link
+        self.clocks = clocks
+        self.ownship = ownship
+        self.planner = planner
+        self.hold = hold
+        self.events = events
+        self.replan = replan
+        self._decision = decision
+        self._set_status = set_status
+        self._last_deviation_s = -math.inf
+
+    async def run(self, vehicle: Vehicle) -> None:
+        """Watch progress: target reached, deviation from the plan, vehicle link."""
+        link_up = True
+        airborne = False
+        cruise_m = self.mission.scene.cruise_altitude_m - ALT_TOLERANCE_M
+        trimmed_s = time.monotonic()
+        while True:
+            await asyncio.sleep(_WATCH_PERIOD_S)
+            if time.monotonic() - trimmed_s >= _TRIM_PERIOD_S:
+                trimmed_s = time.monotonic()
+                release_free_memory()  # the planning rounds' arrays, freed but kept by malloc
+            vs = vehicle.state
+            if not airborne and vs.in_air and vs.relative_altitude_m >= cruise_m:
+                airborne = True
+                self.events.emit("airborne")
+            if vs.link_ok != link_up:
+                link_up = vs.link_ok
+                self.events.emit("vehicle_link", up=link_up)
+                self.link.publish_state_now()  # the peers hear of it now, not at the next idle
+            pos = self.ownship.enu(vs)
+            decision, own = self._decision(), self.planner.own
+            if pos is None or decision is None or own is None:
+                continue
+            target = decision.targets.get(self.me)
+            if (target is not None and not self.planner.arrived
+                    and math.dist(pos[:2], target) <= ARRIVED_M
+                    and reach_after(own, self.clocks.plan_now(), target)
+                    <= self.mission.agent.deviation_margin_m):
+                self.planner.arrived = True
+                self._set_status(Status.ARRIVED)
+                self.events.emit("target_reached", uav=self.me, epoch=decision.epoch)
+            if airborne and link_up and vs.relative_altitude_m >= cruise_m:
+                self.check_deviation(pos)  # not on a stale position while the link is down
+
+    def check_deviation(self, pos: tuple[float, float, float]) -> None:
+        """Replan when the vehicle is further from where its plan is than the margin."""
+        own = self.planner.own
+        if self.planner.arrived or own is None or not self.ownship.telemetry_trusted() \
+                or self.hold.departing():
+            return  # (a departure hold keeps the vehicle at its start on purpose)
+        now = self.clocks.proto_now()
+        if now - self._last_deviation_s < _DEVIATION_COOLDOWN_S:
+            return
+        # Judge the sample against where the plan was when it was taken: a link that went
+        # silent (not yet noticed) freezes the position, which is not a deviation.
+        age_s = self.ownship.position_age_s() if self.ownship.vehicle is not None else 0.0
+        if age_s > _POSITION_STALE_S:
+            return
+        t = self.clocks.plan_now() - age_s * self.clocks.speedup
+        if t < own.depart_s:
+            return
+        expected = own.position_at(t)
+        error_m = float(np.hypot(pos[0] - expected[0], pos[1] - expected[1]))
+        if error_m > self.mission.agent.deviation_margin_m:
+            self._last_deviation_s = now
+            log.info("%s: %.1f m off plan: replanning", self.me, error_m)
+            self.events.emit("deviation", uav=self.me, error_m=round(error_m, 2))
+            self.replan.force()
