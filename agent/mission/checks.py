@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 
 from agent.mission.schema import ChannelSpec, MissionSpec, ThreatSpec
 from planners.fleet import SLOT_SPACING_FACTOR, WIDE_SLOT_SPACING_FACTOR, target_slots
+from planners.geometry import point_in_polygon, point_segment_distance, segments_intersect
 from planners.scene import Point2
 
 __all__ = [
@@ -26,7 +27,6 @@ __all__ = [
     "check_mission",
     "fleet_size",
     "generate_channels",
-    "inside_polygon",
     "target_spacing_m",
     "travel_direction",
 ]
@@ -55,44 +55,17 @@ def _fmt(p: Sequence[float] | NDArray[np.float64]) -> str:
     return "[" + ", ".join(f"{float(v):g}" for v in p) + "]"
 
 
-def inside_polygon(points: NDArray[np.float64], polygon: NDArray[np.float64]) -> NDArray[np.bool_]:
-    """Which of ``points`` (N, 2) lie inside ``polygon`` (M, 2), by the even-odd ray rule."""
-    x, y = points[:, 0:1], points[:, 1:2]
-    ax, ay = polygon[:, 0], polygon[:, 1]
-    bx, by = np.roll(ax, -1), np.roll(ay, -1)
-    straddles = (ay > y) != (by > y)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        x_cross = ax + (y - ay) * (bx - ax) / (by - ay)
-    hits = straddles & (x < x_cross)
-    result: NDArray[np.bool_] = (hits.sum(axis=1) % 2) == 1
-    return result
-
-
-def _segment_point_distance(a: NDArray[np.float64], b: NDArray[np.float64],
-                            p: NDArray[np.float64]) -> float:
-    ab = b - a
-    denom = float(ab @ ab)
-    t = 0.0 if denom == 0.0 else min(1.0, max(0.0, float((p - a) @ ab) / denom))
-    return float(np.linalg.norm(a + t * ab - p))
-
-
-def _segments_cross(p1: NDArray[np.float64], p2: NDArray[np.float64],
-                    q1: NDArray[np.float64], q2: NDArray[np.float64]) -> bool:
-    def orient(a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64]) -> float:
-        return float((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))
-
-    d1, d2 = orient(q1, q2, p1), orient(q1, q2, p2)
-    d3, d4 = orient(p1, p2, q1), orient(p1, p2, q2)
-    return d1 * d2 < 0 and d3 * d4 < 0
-
-
-def _circle_inside_polygon(center: Point2, radius_m: float, polygon: NDArray[np.float64]) -> bool:
-    c = np.asarray(center, dtype=np.float64)
-    if not inside_polygon(c[None, :], polygon)[0]:
-        return False
+def _boundary_distance(points: NDArray[np.float64], polygon: NDArray[np.float64]
+                       ) -> NDArray[np.float64]:
+    """Distance [m] from each point (N, 2) to the nearest polygon edge."""
     nxt = np.roll(polygon, -1, axis=0)
-    return all(_segment_point_distance(a, b, c) >= radius_m for a, b in zip(polygon, nxt,
-                                                                              strict=True))
+    return np.asarray(point_segment_distance(points[:, None, :], polygon, nxt).min(axis=1))
+
+
+def _circle_inside(center: Point2, radius_m: float, polygon: NDArray[np.float64]) -> bool:
+    c = np.asarray(center, dtype=np.float64)[None, :]
+    return bool(point_in_polygon(c, polygon)[0]) and bool(
+        _boundary_distance(c, polygon)[0] >= radius_m)
 
 
 def travel_direction(spec: MissionSpec) -> NDArray[np.float64]:
@@ -130,7 +103,7 @@ def _free_length_along(start: NDArray[np.float64], end: NDArray[np.float64], spe
     """Length [m] of the segment inside the geofence and outside every threat (sampled)."""
     t = np.linspace(0.0, 1.0, samples)[:, None]
     pts = start + t * (end - start)
-    free = inside_polygon(pts, np.asarray(spec.geofence.polygon, dtype=np.float64))
+    free = point_in_polygon(pts, np.asarray(spec.geofence.polygon, dtype=np.float64))
     for th in spec.threats:
         free &= np.linalg.norm(pts - np.asarray(th.center), axis=1) >= th.radius_m
     return float(free.mean() * np.linalg.norm(end - start))
@@ -142,7 +115,7 @@ def _ray_clearance(origin: NDArray[np.float64], direction: NDArray[np.float64], 
     samples = 1001
     s = np.linspace(0.0, length_m, samples)
     pts = origin + s[:, None] * direction
-    free = inside_polygon(pts, np.asarray(spec.geofence.polygon, dtype=np.float64))
+    free = point_in_polygon(pts, np.asarray(spec.geofence.polygon, dtype=np.float64))
     for th in spec.threats:
         if th.name != own:
             free &= np.linalg.norm(pts - np.asarray(th.center), axis=1) >= th.radius_m
@@ -207,7 +180,7 @@ def _check_geofence(spec: MissionSpec) -> list[Problem]:
         for j in range(i + 2, n):
             if i == 0 and j == n - 1:
                 continue
-            if _segments_cross(poly[i], poly[(i + 1) % n], poly[j], poly[(j + 1) % n]):
+            if segments_intersect(poly[i], poly[(i + 1) % n], poly[j], poly[(j + 1) % n]):
                 problems.append(Problem(
                     ("geofence", "polygon", j),
                     f"edge {j}-{(j + 1) % n} crosses edge {i}-{i + 1}; list the vertices in "
@@ -244,7 +217,7 @@ def _check_areas(spec: MissionSpec) -> list[Problem]:
                     (field,), f"circle at {_fmt(area.center)} r {area.radius_m:g} m overlaps "
                     f"threat {th.name!r} (centre {_fmt(th.center)}, r {th.radius_m:g} m) by "
                     f"{-gap:.1f} m; move it away or shrink radius_m"))
-        if not _circle_inside_polygon(area.center, area.radius_m, poly):
+        if not _circle_inside(area.center, area.radius_m, poly):
             problems.append(Problem(
                 (field,), f"circle at {_fmt(area.center)} r {area.radius_m:g} m is not inside "
                 "geofence.polygon; enlarge the geofence or move the area"))
@@ -319,7 +292,7 @@ def _check_channel(spec: MissionSpec, i: int, ch: ChannelSpec) -> list[Problem]:
                              "different ends")]
     problems: list[Problem] = []
     for other in spec.threats:
-        reach = _segment_point_distance(a, b, np.asarray(other.center, dtype=np.float64))
+        reach = float(point_segment_distance(np.asarray(other.center, dtype=np.float64), a, b))
         if reach < other.radius_m - GATE_TOLERANCE_M:
             problems.append(Problem(loc, f"crosses threat {other.name!r}: it comes {reach:.1f} m "
                                          f"from the centre, radius {other.radius_m:g} m; a gate "
@@ -344,7 +317,7 @@ def _check_channel(spec: MissionSpec, i: int, ch: ChannelSpec) -> list[Problem]:
                                      "front of or behind it; put the gate beside the threat, "
                                      "across the start->target direction"))
     poly = np.asarray(spec.geofence.polygon, dtype=np.float64)
-    if not inside_polygon(inner[None, :], poly)[0]:
+    if not point_in_polygon(inner[None, :], poly)[0]:
         problems.append(Problem(loc, f"its end at the threat {_fmt(inner)} is outside "
                                      "geofence.polygon; no UAV could use this channel"))
     else:
@@ -354,17 +327,6 @@ def _check_channel(spec: MissionSpec, i: int, ch: ChannelSpec) -> list[Problem]:
                                          "clear of threats; a channel needs at least "
                                          f"safe_distance_m ({spec.safe_distance_m:g} m)"))
     return problems
-
-
-def _boundary_distance(points: NDArray[np.float64], polygon: NDArray[np.float64]
-                       ) -> NDArray[np.float64]:
-    """Distance [m] from each point (N, 2) to the nearest polygon edge."""
-    a = polygon[None, :, :]
-    ab = np.roll(polygon, -1, axis=0)[None, :, :] - a
-    ap = points[:, None, :] - a
-    t = np.clip((ap * ab).sum(axis=2) / np.maximum((ab * ab).sum(axis=2), 1e-12), 0.0, 1.0)
-    dist: NDArray[np.float64] = np.linalg.norm(ap - t[:, :, None] * ab, axis=2).min(axis=1)
-    return dist
 
 
 def _check_passage(spec: MissionSpec, cells: int = 240) -> list[Problem]:
@@ -382,7 +344,7 @@ def _check_passage(spec: MissionSpec, cells: int = 240) -> list[Problem]:
     ys = np.arange(lo[1], hi[1] + h, h)
     gx, gy = np.meshgrid(xs, ys)
     pts = np.column_stack([gx.ravel(), gy.ravel()])
-    free = inside_polygon(pts, poly) | (_boundary_distance(pts, poly) < slack)
+    free = point_in_polygon(pts, poly) | (_boundary_distance(pts, poly) < slack)
     for th in spec.threats:
         free &= np.linalg.norm(pts - np.asarray(th.center), axis=1) > th.radius_m - slack
     grid = free.reshape(gx.shape)
