@@ -12,11 +12,19 @@ from collections.abc import Sequence
 
 __all__ = [
     "AgentError",
+    "BusError",
     "CommandDenied",
     "ConnectFailed",
     "ConnectTimeout",
+    "FaultError",
     "HealthTimeout",
+    "InvalidIdError",
     "LinkLost",
+    "MissionError",
+    "SimError",
+    "SimFailure",
+    "SimInputError",
+    "SimInterrupted",
     "UnsafeMission",
     "UploadRefused",
     "VehicleError",
@@ -105,3 +113,55 @@ class UnsafeMission(AgentError):
         super().__init__(f"mission for {uav_id} refused by the safety gate: {joined}")
         self.uav_id = uav_id
         self.reasons = tuple(reasons)
+
+
+class MissionError(AgentError, ValueError):
+    """A mission that cannot be used; ``errors`` lists every problem, one line each."""
+
+    outcome = "mission_invalid"
+
+    def __init__(self, errors: Sequence[str]) -> None:
+        self.errors = list(errors)
+        super().__init__("\n".join(self.errors))
+
+
+class InvalidIdError(AgentError, ValueError):
+    """A mission, UAV or instance id that cannot be used inside a key expression."""
+
+    outcome = "invalid_id"
+
+
+class BusError(AgentError):
+    """The swarm bus (Zenoh) could not be opened or a remote interaction failed."""
+
+    outcome = "bus_error"
+
+
+class SimError(AgentError):
+    """Base of ``swarmplan sim``'s own errors."""
+
+    outcome = "sim_error"
+
+
+class SimInputError(SimError, ValueError):
+    """Bad input for a sim run (mission, faults, options): exit code 2, nothing launched."""
+
+    outcome = "sim_input"
+
+
+class FaultError(SimInputError):
+    """A fault spec or schedule that cannot be run; the message says which and how to fix it."""
+
+    outcome = "sim_fault"
+
+
+class SimFailure(SimError, RuntimeError):
+    """The swarm could not be started (a process died, agents never met); exit code 1."""
+
+    outcome = "sim_failure"
+
+
+class SimInterrupted(SimError):
+    """SIGTERM or SIGHUP to ``sim``: stop the swarm and report what happened so far."""
+
+    outcome = "sim_interrupted"

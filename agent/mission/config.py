@@ -24,6 +24,7 @@ import pymap3d
 import yaml
 from numpy.typing import ArrayLike, NDArray
 
+from agent.errors import MissionError
 from planners.allocation import AllocationParams
 from planners.fleet import target_slots
 from planners.params import PlannerParams
@@ -50,14 +51,6 @@ __all__ = [
     "mission_from_spec",
     "parse_mission",
 ]
-
-
-class MissionError(ValueError):
-    """A mission that cannot be used; ``errors`` lists every problem, one line each."""
-
-    def __init__(self, errors: Sequence[str]) -> None:
-        self.errors = list(errors)
-        super().__init__("\n".join(self.errors))
 
 
 @dataclass(frozen=True)

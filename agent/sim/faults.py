@@ -19,6 +19,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Literal
 
+from agent.errors import FaultError
 from planners.scene import Point2
 
 __all__ = [
@@ -51,10 +52,6 @@ VEHICLE_KINDS: frozenset[FaultKind] = frozenset(
 """Faults of the vehicle simulator, sent to its control port; its agent keeps running."""
 
 _SPEC = re.compile(r"^(?P<uav>[A-Za-z0-9_-]{1,64})@(?P<t>[0-9]+(?:\.[0-9]*)?|\.[0-9]+)$")
-
-
-class FaultError(ValueError):
-    """A fault spec or schedule that cannot be run; the message says which and how to fix it."""
 
 
 @dataclass(frozen=True)

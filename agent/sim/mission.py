@@ -16,14 +16,11 @@ from typing import Any
 
 import yaml
 
+from agent.errors import SimInputError
 from agent.sim.report import ThreatCircle
 from planners.scene import Point2
 
 __all__ = ["MissionView", "SimInputError", "load_mission_view"]
-
-
-class SimInputError(ValueError):
-    """Bad input for a sim run (mission, faults, options): exit code 2, nothing launched."""
 
 
 @dataclass(frozen=True)

@@ -52,6 +52,7 @@ from typing import Any, Literal, TextIO
 
 import pymap3d
 
+from agent.errors import SimFailure, SimInterrupted
 from agent.sim.faults import VEHICLE_KINDS, Fault
 from agent.sim.mission import MissionView
 from agent.sim.procs import ManagedProcess, PortPool, Supervisor, tail_text
@@ -103,14 +104,6 @@ END_SETTLE_S = 5.0
 takes 3.3 s."""
 """A vehicle without a running agent that moved less than SETTLED_MOVE_M for this long
 (sim clock) [s] has finished what it will do: the run need not wait for it."""
-
-
-class SimFailure(RuntimeError):
-    """The swarm could not be started (a process died, agents never met); exit code 1."""
-
-
-class SimInterrupted(Exception):
-    """SIGTERM or SIGHUP to ``sim``: stop the swarm and report what happened so far."""
 
 
 @dataclass(frozen=True)

@@ -28,6 +28,7 @@ from typing import Any, Generic, Literal, TypeVar
 
 import zenoh
 
+from agent.errors import BusError
 from agent.swarm.messages import MAX_MESSAGE_BYTES, DropCounter, RejectReason
 
 __all__ = [
@@ -44,10 +45,6 @@ __all__ = [
 log = logging.getLogger("agent.swarm.bus")
 
 T = TypeVar("T")
-
-
-class BusError(Exception):
-    """The bus could not be opened or a remote interaction failed."""
 
 
 @dataclass(frozen=True)

@@ -22,6 +22,8 @@ import re
 from dataclasses import dataclass
 from enum import StrEnum
 
+from agent.errors import InvalidIdError
+
 __all__ = [
     "ID_PATTERN",
     "ROOT",
@@ -48,10 +50,6 @@ ROOT = "swarmplan"
 ID_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.\-]{0,47}")
 """A valid mission, UAV or instance id (one key chunk)."""
 _DIGITS_RE = re.compile(r"(\d+)")
-
-
-class InvalidIdError(ValueError):
-    """A mission, UAV or instance id that cannot be used inside a key expression."""
 
 
 class Topic(StrEnum):
