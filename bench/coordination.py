@@ -21,7 +21,8 @@ import time
 from pathlib import Path
 
 from agent.protocol.epoch import Adopt
-from agent.runtime.link import QueueListener, SwarmLink
+from agent.runtime.link import SwarmLink
+from agent.runtime.listener import QueueListener
 from agent.swarm.bus import Bus, BusConfig
 from agent.swarm.membership import MembershipEvent
 from bench.bus import _ep, _port

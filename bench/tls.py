@@ -29,15 +29,9 @@ from agent.swarm import keys
 from agent.swarm.acl import render_json5, tls_acl_config, write_tls_acl_config
 from agent.swarm.bus import Bus, BusConfig, new_instance_id
 from agent.swarm.certs import create_pki
+from agent.swarm.decode import Decoder
 from agent.swarm.keys import Topic
-from agent.swarm.messages import (
-    AllocationDigest,
-    Decoder,
-    EpochAnnounce,
-    MemberSnapshot,
-    PlanCommit,
-    encode,
-)
+from agent.swarm.messages import AllocationDigest, EpochAnnounce, MemberSnapshot, PlanCommit, encode
 from bench.bus import _port
 
 MISSION = "bench-tls"

@@ -31,9 +31,10 @@ from agent.swarm.bus import (
     Subscription,
     new_instance_id,
 )
+from agent.swarm.decode import Decoder
 from agent.swarm.keys import Topic
 from agent.swarm.membership import LiveSet, Membership, MembershipEvent, unseen_announcers
-from agent.swarm.messages import Decoder, State, Status, encode
+from agent.swarm.messages import State, Status, encode
 
 MISSION = "bus-test"
 LEASE_S = 0.5

@@ -13,11 +13,11 @@ from agent.mission.config import load_mission
 from agent.protocol.epoch import Adopt, Drop, EpochMachine
 from agent.swarm import keys
 from agent.swarm.bus import LivelinessChange
+from agent.swarm.decode import Decoder
 from agent.swarm.keys import Topic
 from agent.swarm.membership import LiveSet
 from agent.swarm.messages import (
     MAX_MESSAGE_BYTES,
-    Decoder,
     EpochAnnounce,
     Limits,
     MemberSnapshot,

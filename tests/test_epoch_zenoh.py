@@ -10,12 +10,14 @@ from collections.abc import Callable, Sequence
 from contextlib import AsyncExitStack
 
 from agent.protocol.epoch import Adopt, Replan
-from agent.runtime.link import QueueListener, SwarmLink
+from agent.runtime.link import SwarmLink
+from agent.runtime.listener import QueueListener
 from agent.swarm import keys
 from agent.swarm.bus import Bus
+from agent.swarm.decode import Decoder
 from agent.swarm.go import publish_go
 from agent.swarm.keys import Topic
-from agent.swarm.messages import Decoder, EpochAnnounce, PlanCommit, State, Status, encode
+from agent.swarm.messages import EpochAnnounce, PlanCommit, State, Status, encode
 from tests.test_bus import LEASE_S, config, endpoint, free_port, spawn_ready_peer
 
 MISSION = "coord-test"

@@ -11,10 +11,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from agent.swarm import keys
+from agent.swarm.decode import Decoder, decode
 from agent.swarm.keys import Topic
 from agent.swarm.messages import (
     AllocationDigest,
-    Decoder,
     EpochAnnounce,
     Go,
     Limits,
@@ -25,7 +25,6 @@ from agent.swarm.messages import (
     RejectReason,
     State,
     Status,
-    decode,
     encode,
     trajectory_of,
     waypoints_of,

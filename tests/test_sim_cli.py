@@ -13,8 +13,10 @@ from pathlib import Path
 import pytest
 
 from agent.cli.main import main
+from agent.errors import SimFailure
 from agent.sim.mission import SimInputError, load_mission_view
-from agent.sim.orchestrator import SimFailure, SimOptions, run_sim
+from agent.sim.options import SimOptions
+from agent.sim.orchestrator import run_sim
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -146,7 +148,8 @@ def test_a_dying_agent_fails_the_start_with_its_log_and_stops_the_rest(
 SIM_SCRIPT = """
 import os, sys
 from pathlib import Path
-from agent.sim.orchestrator import SimOptions, run_sim
+from agent.sim.options import SimOptions
+from agent.sim.orchestrator import run_sim
 from agent.sim.mission import load_mission_view
 e = os.environ
 o = SimOptions(mission_path=Path(e["SIM_MISSION"]), quiet=True, logs=Path(e["SIM_LOGS"]),

@@ -6,7 +6,7 @@ from typing import Any
 
 import pytest
 
-from agent.sim.orchestrator import uav_finished
+from agent.sim.report import uav_finished
 
 
 def plan(t_s: float, target: list[float], observer: str = "uav1") -> dict[str, Any]:
@@ -48,8 +48,8 @@ def test_uav_finished(
 def test_summary_prints_verdict_latency_and_problems() -> None:
     import io
 
-    from agent.sim.orchestrator import print_summary
     from agent.sim.report import FaultRecord, UavFate, build_report
+    from agent.sim.summary import print_summary
 
     events = [
         {"t_s": 10.02, "kind": "member_lost", "observer": "uav1", "uav": "uav2"},

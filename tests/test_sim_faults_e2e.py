@@ -31,6 +31,10 @@ pytestmark = [
 
 Event = dict[str, Any]
 
+PLAN_CAUSES = {"first", "conflict", "deviation", "link_back", "refused", "upload_failed",
+               "discarded", "margin", "late", "peer_off_plan", "non_member", "untrusted"}
+"""Every cause a plan event may carry (agent.runtime.planning.ReplanSignal)."""
+
 FLIGHTS = {
     "test_two_lost_at_once_then_the_announcer_mid_round_and_a_refused_upload": Flight(
         DATA / "faults-4uav.yaml",
@@ -135,9 +139,9 @@ def check_upload_timeout_link_loss_hostile(rep: dict[str, Any], out: str) -> Non
         assert set(EXPECTED_DROPS) <= reasons, (uav, reasons)
         assert not after(of(rep, uav, "epoch", "allocation"), t_hostile), uav
         plans = after(of(rep, uav, "plan"), t_hostile)
-        # every replan has a cause of its own: a deviation, a failed upload, the link back
-        own_causes = after(of(rep, uav, "deviation", "mission_rejected"), t_hostile)
-        link_back = [t for t, up in link if up] if uav == "uav3" else []
-        assert len(plans) <= len(own_causes) + len(link_back), (uav, plans, own_causes)
+        # every replan answers a cause of its own (a deviation, a failed upload, the link back,
+        # a live member's conflicting commit...), never a message of the hostile burst
+        assert all(p["cause"] in PLAN_CAUSES for p in plans), plans
+        assert not [p for p in plans if p.get("because_of") == "uav1"], plans
     print(f"flight 2: min separation {rep['summary']['min_separation_m']} m "
           f"{rep['summary']['min_separation_uavs']}, {rep['summary']['wall_s']} s wall")

@@ -11,7 +11,8 @@ from pathlib import Path
 
 from agent.swarm import keys
 from agent.swarm.bus import Bus, BusConfig
-from agent.swarm.messages import Decoder, Go
+from agent.swarm.decode import Decoder
+from agent.swarm.messages import Go
 
 ROOT = Path(__file__).resolve().parent.parent
 MISSION = ROOT / "mission_configs" / "paper-2uav.yaml"

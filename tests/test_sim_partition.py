@@ -28,17 +28,9 @@ import pymap3d
 import pytest
 
 from agent.sim.mission import MissionView, load_mission_view
-from agent.sim.orchestrator import uav_finished
 from agent.sim.procs import Supervisor
-from agent.sim.report import (
-    FaultRecord,
-    UavFate,
-    build_report,
-    merge_tracks,
-    read_events,
-    read_track_rows,
-    tracks_enu,
-)
+from agent.sim.report import FaultRecord, UavFate, build_report, read_events, uav_finished
+from agent.sim.track import merge_tracks, read_track_rows, tracks_enu
 from tests.flights import RERUN_UNLESS_UNSAFE, check_safety
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -9,7 +9,7 @@ import pytest
 
 from agent.sim.mission import MissionView
 from agent.sim.plot import draw_sim
-from agent.sim.report import ThreatCircle, UavTrack
+from agent.sim.track import ThreatCircle, UavTrack
 
 pytest.importorskip("matplotlib")
 

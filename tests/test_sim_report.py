@@ -15,19 +15,21 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from agent.sim.report import (
-    TRACK_HEADER,
     FaultRecord,
-    ThreatCircle,
-    TrackRow,
     UavFate,
-    UavTrack,
     build_report,
     digests_by_epoch,
+    read_events,
+    replan_latencies,
+)
+from agent.sim.track import (
+    TRACK_HEADER,
+    ThreatCircle,
+    TrackRow,
+    UavTrack,
     merge_tracks,
     pair_min_distance,
-    read_events,
     read_track_rows,
-    replan_latencies,
     separation,
     threat_hits,
     tracks_enu,

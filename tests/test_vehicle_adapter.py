@@ -25,7 +25,8 @@ import pytest
 
 from agent.autopilot.mission_items import GeoPoint, MissionItemSpec, mission_differences
 from agent.autopilot.safety_gate import ApprovedMission, UploadLimits, check_mission
-from agent.autopilot.vehicle import OnShutdown, Vehicle, VehicleState
+from agent.autopilot.state import VehicleState
+from agent.autopilot.vehicle import OnShutdown, Vehicle
 from agent.errors import ConnectFailed, ConnectTimeout, LinkLost, UnsafeMission, UploadRefused
 from planners.scene import Geofence, Scene, Threat, Trajectory
 

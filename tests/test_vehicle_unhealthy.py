@@ -21,7 +21,8 @@ import pytest
 
 from agent.sim.mission import load_mission_view
 from agent.sim.procs import PortPool, Supervisor
-from agent.sim.report import read_events, read_track_rows
+from agent.sim.report import read_events
+from agent.sim.track import read_track_rows
 
 ROOT = Path(__file__).resolve().parent.parent
 MISSION = ROOT / "mission_configs" / "paper-2uav.yaml"

@@ -97,8 +97,10 @@ def _bad(msg: str) -> int:
 
 def run(args: argparse.Namespace) -> int:
     """Check the input, run the swarm, print the summary; return the exit code."""
+    from agent.errors import SimFailure
     from agent.sim.mission import SimInputError, load_mission_view
-    from agent.sim.orchestrator import SimFailure, SimOptions, run_sim
+    from agent.sim.options import SimOptions
+    from agent.sim.orchestrator import run_sim
 
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     for name in ("speedup", "duration", "start_timeout_s"):

@@ -64,28 +64,8 @@ answered with a still higher epoch. So after finitely many announcements all mem
 same round. (A partial partition, where two agents cannot see each other's tokens but share a
 third, makes both announce alternately, one per debounce; it ends when the views agree.)
 
-Prioritised planning (Cap et al., asynchronous decentralised prioritised planning)
-==================================================================================
-Priority is the members' order (rank 0 highest). Each agent plans at once after adopting,
-against the latest committed trajectory of every higher-priority member for this epoch (and
-the ghosts the agent keeps itself), and commits it with revision 0, 1, ... When a
-higher-priority member commits a new revision that conflicts with the agent's own committed
-trajectory (the agent supplies the check, e.g. separation below d_s), the agent must replan
-(``Replan``); several such commits arriving before it replans are folded into one replan, and a
-conflicting one that arrives while it plans leaves ``needs_plan`` set after its commit.
-Lower-priority commits never make it replan.
-
-Termination: the rank-0 agent depends on no one in the epoch, so it commits exactly once. By
-induction, once the agents of rank < k have made their last commit, the rank-k agent replans
-at most once more and then never again. Agent k replans at most once per commit of a
-higher-priority agent: R_k <= sum_{j<k} (R_j + 1), i.e. at most 2**k - 1 times, finite; in
-practice far fewer, since only conflicting commits count and replans are folded.
-
-In flight, a plan also keeps clear of what the lower-priority members are flying *now*, up to a
-reaction horizon (``agent.protocol.horizon``; the runtime supplies those obstacles). That reads
-lower-priority commits made before the plan started, as a snapshot; it never makes anyone
-replan, so the trigger relation above (higher -> lower only) and with it the bound are
-unchanged, and no plan depends on a commit that depends on it.
+Prioritised planning within a round: :mod:`agent.protocol.prioritised`; the actions the
+machine returns: :mod:`agent.protocol.actions`.
 """
 
 from __future__ import annotations
@@ -94,18 +74,22 @@ import hashlib
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field, replace
 
+from agent.protocol.actions import (
+    AnnounceDue,
+    DigestMismatch,
+    Drop,
+    Replan,
+    Republish,
+)
+from agent.protocol.prioritised import PlanningRound, always_conflicts
 from agent.swarm.keys import id_order_key
 from agent.swarm.messages import (
     AllocationDigest,
     EpochAnnounce,
-    MemberSnapshot,
     PlanCommit,
     RejectReason,
     State,
-    Vec3,
-    waypoints_of,
 )
-from planners.scene import Trajectory
 
 __all__ = [
     "Action",
@@ -176,30 +160,6 @@ class EpochParams:
     """Newer-than-current epochs whose digests and commits are kept until adopted."""
 
 
-# ----------------------------------------------------------------------------- actions
-
-
-@dataclass(frozen=True)
-class AnnounceDue:
-    """This agent must announce: build the message, publish it, and feed it back."""
-
-    epoch: int
-    members: tuple[str, ...]
-    seed: int
-    start_in_s: float
-    announcer: str
-
-    def build(self, positions: Mapping[str, MemberSnapshot | Vec3]) -> EpochAnnounce:
-        """The announcement, with each member's snapshot (or just its predicted position)."""
-        snaps = tuple(
-            p if isinstance(p, MemberSnapshot) else MemberSnapshot(uav, p)
-            for uav, p in ((m, positions[m]) for m in self.members)
-        )
-        return EpochAnnounce(
-            self.epoch, self.announcer, self.members, snaps, self.seed, self.start_in_s
-        )
-
-
 @dataclass(frozen=True)
 class Adopt:
     """A new round is current: run the allocation, publish the digest, plan (``round``)."""
@@ -208,39 +168,6 @@ class Adopt:
     plan_start_s: float
     """Where the plan clock's zero lies on this agent's monotonic clock [s]."""
     round: PlanningRound
-
-
-@dataclass(frozen=True)
-class Republish:
-    """Publish the current announcement again (a member lags)."""
-
-    announce: EpochAnnounce
-
-
-@dataclass(frozen=True)
-class Replan:
-    """A higher-priority member committed a conflicting trajectory: plan again."""
-
-    epoch: int
-    because_of: str
-
-
-@dataclass(frozen=True)
-class Drop:
-    """A message not acted upon (count it)."""
-
-    reason: RejectReason
-    detail: str
-
-
-@dataclass(frozen=True)
-class DigestMismatch:
-    """A member computed a different allocation for the current epoch."""
-
-    epoch: int
-    uav: str
-    theirs: str
-    ours: str
 
 
 Action = AnnounceDue | Adopt | Republish | Replan | Drop | DigestMismatch
@@ -261,113 +188,6 @@ class Agreement:
         return not self.missing and not self.mismatched
 
 
-# ----------------------------------------------------------------------------- planning
-
-
-def _always_conflicts(own: PlanCommit, other: PlanCommit) -> bool:
-    return True
-
-
-class PlanningRound:
-    """One agent's prioritised planning within one epoch (see the module docs)."""
-
-    def __init__(
-        self,
-        announce: EpochAnnounce,
-        me: str,
-        conflicts: Callable[[PlanCommit, PlanCommit], bool] = _always_conflicts,
-    ) -> None:
-        self.epoch = announce.epoch
-        self.members = announce.members
-        self.me = me
-        self.rank = announce.members.index(me)
-        self.higher = announce.members[: self.rank]
-        self._conflicts = conflicts
-        self._commits: dict[str, PlanCommit] = {}
-        self._own: PlanCommit | None = None
-        self._dirty = True
-        self._planned_against: dict[str, int] = {}
-        self.replans = 0
-        """Plans committed after the first one, in this epoch."""
-
-    @property
-    def own(self) -> PlanCommit | None:
-        return self._own
-
-    @property
-    def needs_plan(self) -> bool:
-        """Not planned yet, or a conflicting higher-priority commit arrived since."""
-        return self._dirty
-
-    def constraints(self) -> tuple[PlanCommit, ...]:
-        """Latest commits of the higher-priority members, in priority order.
-
-        Call it when starting to plan: commits arriving after it are checked against the plan
-        when it is committed.
-        """
-        out = tuple(self._commits[u] for u in self.higher if u in self._commits)
-        self._planned_against = {c.uav: c.revision for c in out}
-        return out
-
-    def commits(self) -> dict[str, PlanCommit]:
-        """Latest commit of every member seen so far (own included)."""
-        return dict(self._commits)
-
-    def commit(
-        self,
-        channel: str,
-        waypoints_enu: tuple[Vec3, ...],
-        speed_m_s: float,
-        depart_s: float,
-    ) -> PlanCommit:
-        """Record the own plan (made against ``constraints()``); the message to publish.
-
-        Afterwards ``needs_plan`` is true again if a conflicting higher-priority commit arrived
-        while planning (folded: no separate Replan is emitted for it).
-        """
-        revision = 0 if self._own is None else self._own.revision + 1
-        if self._own is not None:
-            self.replans += 1
-        own = PlanCommit(
-            self.epoch, self.me, revision, self.rank, channel, waypoints_enu, speed_m_s, depart_s
-        )
-        self._own = own
-        self._commits[self.me] = own
-        # Commits that arrived while planning: still dirty if one of them conflicts.
-        self._dirty = any(
-            self._commits[u].revision > self._planned_against.get(u, -1)
-            and self._conflicts(own, self._commits[u])
-            for u in self.higher
-            if u in self._commits
-        )
-        return own
-
-    def commit_trajectory(self, channel: str, trajectory: Trajectory) -> PlanCommit:
-        """``commit`` for a planners Trajectory (times on this epoch's plan clock)."""
-        return self.commit(
-            channel, waypoints_of(trajectory), trajectory.speed_m_s, trajectory.depart_s
-        )
-
-    def on_commit(self, commit: PlanCommit) -> list[Action]:
-        """A peer's commit for this epoch."""
-        if commit.uav == self.me:
-            return [Drop(RejectReason.SENDER_MISMATCH, "a commit under this agent's own id")]
-        if commit.uav not in self.members:
-            return [Drop(RejectReason.NOT_MEMBER, f"{commit.uav} not in epoch {self.epoch}")]
-        if commit.priority != self.members.index(commit.uav):
-            return [Drop(RejectReason.OUT_OF_RANGE, f"{commit.uav}: wrong priority")]
-        known = self._commits.get(commit.uav)
-        if known is not None and commit.revision <= known.revision:
-            return [Drop(RejectReason.STALE_EPOCH, f"{commit.uav}: old revision")]
-        self._commits[commit.uav] = commit
-        if commit.uav not in self.higher or self._dirty or self._own is None:
-            return []
-        if not self._conflicts(self._own, commit):
-            return []
-        self._dirty = True
-        return [Replan(self.epoch, commit.uav)]
-
-
 # ----------------------------------------------------------------------------- agreement
 
 
@@ -386,7 +206,7 @@ class EpochMachine:
         self,
         me: str,
         params: EpochParams | None = None,
-        conflicts: Callable[[PlanCommit, PlanCommit], bool] = _always_conflicts,
+        conflicts: Callable[[PlanCommit, PlanCommit], bool] = always_conflicts,
     ) -> None:
         self.me = me
         self.params = params or EpochParams()
@@ -598,7 +418,7 @@ class EpochMachine:
                 route.commits[msg.uav] = msg
             return []
         assert self.round is not None
-        return self.round.on_commit(msg)
+        return list[Action](self.round.on_commit(msg))
 
     def notify_state(self, msg: State, now_s: float) -> list[Action]:
         """A peer's State: which round it is on (drives re-announcement and republication)."""

@@ -62,7 +62,7 @@ from agent.runtime.clock import MissionClock, PlanClocks
 from agent.runtime.events import EventLog
 from agent.runtime.heal import heal
 from agent.runtime.hold import DepartureHold
-from agent.runtime.link import READY, SwarmLink
+from agent.runtime.link import SwarmLink
 from agent.runtime.memory import release_free_memory
 from agent.runtime.ownship import ALT_TOLERANCE_M, Ownship
 from agent.runtime.planning import OwnPlanner, ReplanSignal
@@ -73,7 +73,7 @@ from agent.runtime.watch import FlightWatch
 from agent.swarm import keys
 from agent.swarm.bus import Bus, BusConfig
 from agent.swarm.membership import MembershipEvent
-from agent.swarm.messages import Go, Limits, PlanCommit, State, Status
+from agent.swarm.messages import READY, Go, Limits, PlanCommit, State, Status
 from planners.scene import Trajectory
 
 __all__ = ["Agent", "AgentOptions"]
@@ -247,19 +247,21 @@ class Agent:
         self.link.publish_digest(ann.epoch, decision.digest, decision.allocation)
         if self._plan_task is not None:
             self._plan_task.cancel()
-        self.replan.forced = False
+        self.replan.clear()
         self.planner.adopt()
         self._plan_task = asyncio.get_running_loop().create_task(
             self._plan_round(adopt.round, decision), name=f"plan-e{ann.epoch}")
 
     def on_round_changed(self, replan: Replan | None) -> None:
+        if replan is not None:
+            self.replan.conflict_with = replan.because_of
         self.replan.wake()
 
     def on_peer_state(self, state: State, now_s: float) -> None:
         if self._hover_across_own(state.uav, now_s):
             log.info("%s: %s hovers off its plan across the own: replanning", self.me, state.uav)
             self.events.emit("peer_off_plan", uav=state.uav)
-            self.replan.force()
+            self.replan.force("peer_off_plan")
 
     def on_peer_commit(self, commit: PlanCommit, accepted: bool) -> None:
         own, cur = self.planner.own, self.link.machine.current
@@ -267,7 +269,7 @@ class Agent:
                 and self.status in READY and self.traffic.non_member_crosses(commit, own):
             log.info("%s: %s (not in this epoch) committed across the own plan: replanning",
                      self.me, commit.uav)
-            self.replan.forced = True
+            self.replan.force("non_member", wake=False)
 
     def on_membership(self, event: MembershipEvent) -> None:
         pass  # the link records joins, losses and ghosts; the launch input follows
@@ -310,7 +312,7 @@ class Agent:
                 if await self._link_back():
                     # What was planned before the loss is not what the vehicle flew meanwhile
                     # (its last mission): plan afresh from where it really is now.
-                    self.replan.forced = True
+                    self.replan.force("link_back", wake=False)
                 departing = hold.departing()
                 ready = not departing or hold.settled(rnd, with_own=False)
                 if (rnd.needs_plan or self.replan.forced or rnd.own is None) and ready:
@@ -329,7 +331,7 @@ class Agent:
                     assert rnd.own is not None
                     verdict = hold.decision(rnd, departing)
                     if verdict == "late":
-                        self.replan.forced = True  # its schedule is behind it: from the hover
+                        self.replan.force("late", wake=False)  # its schedule is behind it
                     elif verdict == "go":
                         revision = rnd.own.revision
                         if await self.uploader.upload(rnd):

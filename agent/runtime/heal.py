@@ -11,9 +11,10 @@ import asyncio
 import logging
 import math
 
-from agent.runtime.link import IDLE, IDLE_STATE_PERIOD_S, SwarmLink
+from agent.runtime.link import IDLE_STATE_PERIOD_S, SwarmLink
 from agent.swarm.bus import BusError
 from agent.swarm.membership import unseen_announcers
+from agent.swarm.messages import IDLE
 
 __all__ = ["heal", "silent_peers"]
 

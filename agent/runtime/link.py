@@ -31,9 +31,8 @@ import contextlib
 import logging
 import math
 import time
-from collections.abc import AsyncIterator, Callable, Sequence
-from dataclasses import dataclass
-from typing import Any, Protocol
+from collections.abc import Callable, Sequence
+from typing import Any
 
 from agent.protocol.epoch import (
     Action,
@@ -48,12 +47,16 @@ from agent.protocol.epoch import (
 )
 from agent.protocol.horizon import CommitLog
 from agent.runtime.events import EventLog
+from agent.runtime.listener import LinkListener, QueueListener
+from agent.runtime.peers import AIRBORNE_UP_M, OwnReport, Peer, dead_reckoning
 from agent.swarm import keys
 from agent.swarm.bus import Bus, Mailbox, new_instance_id
+from agent.swarm.decode import Decoder
 from agent.swarm.membership import Membership, MembershipEvent
 from agent.swarm.messages import (
+    IDLE,
+    READY,
     AllocationDigest,
-    Decoder,
     DropCounter,
     EpochAnnounce,
     Go,
@@ -68,25 +71,10 @@ from agent.swarm.messages import (
     encode,
 )
 
-__all__ = [
-    "IDLE",
-    "IDLE_STATE_PERIOD_S",
-    "READY",
-    "LinkEvent",
-    "LinkListener",
-    "OwnReport",
-    "Peer",
-    "QueueListener",
-    "SwarmLink",
-    "dead_reckoning",
-]
+__all__ = ["IDLE_STATE_PERIOD_S", "TICK_S", "SwarmLink"]
 
 log = logging.getLogger("agent.runtime.link")
 
-READY = frozenset({Status.JOINING, Status.HOLDING, Status.FLYING, Status.ARRIVED})
-"""Statuses of agents that take part in planning rounds."""
-IDLE = frozenset({Status.WAITING, Status.HOLDING, Status.ARRIVED})
-"""Statuses in which nothing moves but the State's sequence number."""
 _AT_ONCE = (keys.Topic.EPOCH, keys.Topic.ALLOC, keys.Topic.PLAN)
 """Topics handled as they arrive; States are drained in batches (``_receive_states``)."""
 TICK_S = 0.1
@@ -112,113 +100,6 @@ _MAX_INSTANCES = 8
 """Agent instances remembered per UAV id (duplicate detection)."""
 _RESUME_GAP_S = 1.0
 """A tick this much later than its period means the process was stopped [s, wall]."""
-_AIRBORNE_UP_M = 2.0
-"""A peer reporting more than this above the origin is in the air [m]."""
-
-
-@dataclass
-class Peer:
-    """A peer's latest State and when it arrived."""
-
-    state: State
-    received_s: float
-    """Protocol clock when it arrived [s]."""
-
-
-class LinkListener(Protocol):
-    """What the agent is told by its link, synchronously on the loop (none may block)."""
-
-    def on_adopt(self, adopt: Adopt) -> None:
-        """A new epoch is adopted: run the round's decisions, publish the digest, plan."""
-
-    def on_round_changed(self, replan: Replan | None) -> None:
-        """The round's commits changed: a higher-priority conflict (``replan``), or any
-        accepted commit while taking part (None)."""
-
-    def on_peer_state(self, state: State, now_s: float) -> None:
-        """A peer's State was recorded while this agent takes part in rounds."""
-
-    def on_peer_commit(self, commit: PlanCommit, accepted: bool) -> None:
-        """A peer's commit arrived (``accepted``: it is now that peer's latest)."""
-
-    def on_membership(self, event: MembershipEvent) -> None:
-        """A token appeared or went (after the link itself recorded it)."""
-
-    def on_go(self, go: Go) -> None:
-        """The operator's go (reported once)."""
-
-    def on_launch_input(self) -> None:
-        """Something that can make the launch due: a token, a peer's new status, the go."""
-
-
-LinkEvent = Adopt | Replan | MembershipEvent | Go
-
-
-class QueueListener:
-    """A :class:`LinkListener` that queues adoptions, replans, membership events and the go,
-    for tools and tests (``events()``)."""
-
-    def __init__(self) -> None:
-        self._queue: asyncio.Queue[LinkEvent] = asyncio.Queue()
-
-    def on_adopt(self, adopt: Adopt) -> None:
-        self._queue.put_nowait(adopt)
-
-    def on_round_changed(self, replan: Replan | None) -> None:
-        if replan is not None:
-            self._queue.put_nowait(replan)
-
-    def on_peer_state(self, state: State, now_s: float) -> None:
-        pass
-
-    def on_peer_commit(self, commit: PlanCommit, accepted: bool) -> None:
-        pass
-
-    def on_membership(self, event: MembershipEvent) -> None:
-        self._queue.put_nowait(event)
-
-    def on_go(self, go: Go) -> None:
-        self._queue.put_nowait(go)
-
-    def on_launch_input(self) -> None:
-        pass
-
-    async def events(self) -> AsyncIterator[LinkEvent]:
-        """What the link reported, in order."""
-        while True:
-            yield await self._queue.get()
-
-
-@dataclass(frozen=True)
-class OwnReport:
-    """What the own vehicle says, for the own State and the own snapshot."""
-
-    position_enu: Vec3 | None
-    """[m]; None before the first position fix."""
-    velocity_enu: Vec3 = (0.0, 0.0, 0.0)
-    """[m/s]."""
-    geodetic: Vec3 | None = None
-    """(lat [deg], lon [deg], alt AMSL [m])."""
-    battery_fraction: float = 1.0
-    vehicle_link_up: bool = True
-    airborne: bool = False
-    position_age_s: float = 0.0
-    """How old the position sample is [s, wall]: a silent link freezes it."""
-
-
-def dead_reckoning(peer: Peer, now_s: float, ahead_s: float, speedup: float,
-                   channel: str) -> MemberSnapshot:
-    """Where a peer will be ``ahead_s`` protocol seconds from now, from its latest State.
-
-    An idle peer (waiting, holding, arrived) hovers: its State can be an idle period old, and
-    the velocity it carries was the vehicle's at a status change, not since.
-    """
-    pos, vel = peer.state.position_enu, peer.state.velocity_enu
-    if peer.state.status in IDLE:
-        vel = (0.0, 0.0, 0.0)
-    dt = (ahead_s + now_s - peer.received_s) * speedup
-    predicted = (pos[0] + vel[0] * dt, pos[1] + vel[1] * dt, pos[2])
-    return MemberSnapshot(peer.state.uav, predicted, vel, pos[2] > _AIRBORNE_UP_M, channel)
 
 
 class SwarmLink:
@@ -300,7 +181,7 @@ class SwarmLink:
         """A link whose UAV hovers at ``position_enu`` and takes part in rounds at once, with
         a :class:`QueueListener`: the protocol without a vehicle, for tools and tests."""
         listener = QueueListener()
-        report = OwnReport(position_enu, airborne=position_enu[2] > _AIRBORNE_UP_M)
+        report = OwnReport(position_enu, airborne=position_enu[2] > AIRBORNE_UP_M)
         link = cls(bus, mission, uav, listener=listener, own=lambda: report,
                    status=lambda: Status.HOLDING, **options)
         return link, listener

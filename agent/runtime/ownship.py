@@ -17,11 +17,12 @@ import time
 
 import pymap3d
 
-from agent.autopilot.vehicle import Vehicle, VehicleState
+from agent.autopilot.state import VehicleState
+from agent.autopilot.vehicle import Vehicle
 from agent.mission.config import Mission
 from agent.runtime.clock import PlanClocks
 from agent.runtime.events import EventLog
-from agent.runtime.link import OwnReport
+from agent.runtime.peers import OwnReport
 
 __all__ = ["ALT_TOLERANCE_M", "Ownship"]
 

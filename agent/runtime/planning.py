@@ -70,18 +70,44 @@ _ESCAPE_SEPARATIONS = 2.0
 
 
 class ReplanSignal:
-    """Whether the own plan must be made again now, and the wake-up of the round's loop."""
+    """Whether the own plan must be made again now (and why), and the wake-up of the round's
+    loop.
+
+    Causes (the ``cause`` of the ``plan`` event; ``conflict`` and ``first`` come from the
+    round itself): ``deviation`` (off the plan's clock or path), ``link_back`` (the vehicle
+    link returned), ``refused`` (the safety gate refused the upload), ``upload_failed``,
+    ``discarded`` (a newer higher commit crossed the plan before its commit), ``margin`` (one
+    ate into the margin while planning), ``late`` (released from the departure hold behind
+    schedule), ``peer_off_plan`` (a lower UAV hovers across the plan), ``non_member`` (a UAV of
+    another epoch committed across it), ``untrusted`` (the own telemetry was stale: retried).
+    """
 
     def __init__(self) -> None:
         self.forced = False
         """Plan again at the next chance, whatever the round says."""
+        self.cause = ""
+        """Why (the first cause since the last plan started)."""
+        self.conflict_with = ""
+        """The higher-priority member whose commit last conflicted with the own plan."""
         self.changed = asyncio.Event()
         """Set by whatever may change what the round's loop does next."""
 
-    def force(self) -> None:
-        """Plan again now, not at the next unrelated message."""
+    def force(self, cause: str, *, wake: bool = True) -> None:
+        """Plan again now (``wake``), not at the next unrelated message, because of ``cause``."""
+        if not self.forced:
+            self.cause = cause
         self.forced = True
-        self.changed.set()
+        if wake:
+            self.changed.set()
+
+    def taken(self) -> str:
+        """A plan starts: the cause it answers; the signal is cleared."""
+        cause, self.forced, self.cause = self.cause, False, ""
+        return cause
+
+    def clear(self) -> None:
+        """A new epoch: nothing forced any more."""
+        self.forced, self.cause = False, ""
 
     def wake(self) -> None:
         self.changed.set()
@@ -195,18 +221,20 @@ class OwnPlanner:
         first = rnd.own is None
         if self.clocks.plan_now() >= 0.0 and not self.ownship.telemetry_trusted():
             # A replan from a stale position would send the vehicle back to where it was.
-            self.replan.forced = True
+            self.replan.force("untrusted", wake=False)
             await asyncio.sleep(_REFUSED_RETRY_S)
             return
         start, depart_s, velocity = self.departure(decision)
-        self.replan.forced = False
+        forced = self.replan.forced
+        cause = self.replan.taken() if forced else ("first" if first else "conflict")
+        because_of = self.replan.conflict_with if cause == "conflict" else ""
         target = decision.targets[self.me]
         channel = channel_constraint(self.mission, scene.channel(decision.allocation[self.me]),
                                      start)
         if math.dist(start, target) <= ARRIVED_M:
             parked = np.array([[*target, scene.cruise_altitude_m]] * 2)
             self.commit(rnd, decision, Trajectory(self.me, parked, speed_m_s=scene.speed_m_s,
-                                                  depart_s=depart_s), 0.0)
+                                                  depart_s=depart_s), 0.0, cause, because_of)
             if self.arrived:  # at the target of this plan too (sim waits for it after a plan)
                 self.events.emit("target_reached", uav=self.me, epoch=rnd.epoch)
             return
@@ -286,18 +314,18 @@ class OwnPlanner:
         if stale:
             log.info("%s: plan crossed by newer commits of %s: planning again", self.me, stale)
             self.events.emit("plan_discarded", epoch=rnd.epoch, uavs=stale)
-            self.replan.forced = True
+            self.replan.force("discarded", wake=False)
             self.discarded = True
             return
-        self.commit(rnd, decision, plan, plan_time_s)
+        self.commit(rnd, decision, plan, plan_time_s, cause, because_of)
         assert rnd.own is not None
         self._against = _Against(rnd.epoch, rnd.own.revision, tuple(lower), tuple(at_slots),
                                  tuple(escape), open_s)
         if any(self.traffic.conflicts(rnd.own, c) for c in newer):
-            self.replan.forced = True
+            self.replan.force("margin", wake=False)
 
     def commit(self, rnd: PlanningRound, decision: RoundDecision, traj: Trajectory,
-               plan_time_s: float) -> None:
+               plan_time_s: float, cause: str, because_of: str = "") -> None:
         """Commit ``traj`` as the own next revision: published, and the own plan from now."""
         wps = tuple((float(p[0]), float(p[1]), float(p[2])) for p in traj.waypoints)
         commit = rnd.commit(decision.allocation[self.me], wps, traj.speed_m_s, traj.depart_s)
@@ -309,6 +337,7 @@ class OwnPlanner:
             channel=commit.channel, waypoints_enu=[list(w) for w in wps],
             speed_m_s=traj.speed_m_s, depart_s=traj.depart_s,
             target_enu=list(decision.targets[self.me]), plan_time_s=round(plan_time_s, 4),
+            cause=cause, **({"because_of": because_of} if because_of else {}),
         )
 
     def gate_obstacles(self, rnd: PlanningRound, from_s: float) -> list[Trajectory]:

@@ -133,7 +133,7 @@ class Uploader:
             reason = "; ".join(findings)
             log.error("%s: safety gate refused epoch %d plan: %s", self.me, rnd.epoch, reason)
             self.events.emit("mission_rejected", epoch=rnd.epoch, uav=self.me, reason=reason)
-            self.replan.forced = True  # plan again against what is known now, not in a spin
+            self.replan.force("refused", wake=False)  # plan again against what is known now
             await asyncio.sleep(_REFUSED_RETRY_S)
             return False
         try:
@@ -148,7 +148,7 @@ class Uploader:
             # The vehicle flew its old mission meanwhile (a timed-out upload lasts seconds):
             # the plan's start is behind it now. Plan afresh from where it is, so that the
             # retry neither turns back nor cuts across to the stale plan (16.9 m seen).
-            self.replan.forced = True
+            self.replan.force("upload_failed", wake=False)
             await asyncio.sleep(0.2)
             return False
         self.missions_uploaded += 1

@@ -123,4 +123,4 @@ class FlightWatch:
             self._last_deviation_s = now
             log.info("%s: %.1f m off plan: replanning", self.me, error_m)
             self.events.emit("deviation", uav=self.me, error_m=round(error_m, 2))
-            self.replan.force()
+            self.replan.force("deviation")

@@ -17,7 +17,7 @@ from typing import Any
 import yaml
 
 from agent.errors import SimInputError
-from agent.sim.report import ThreatCircle
+from agent.sim.track import ThreatCircle
 from planners.scene import Point2
 
 __all__ = ["MissionView", "SimInputError", "load_mission_view"]

@@ -44,7 +44,7 @@ import socket
 import sys
 import tempfile
 import time
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import FrameType
@@ -55,32 +55,21 @@ import pymap3d
 from agent.errors import SimFailure, SimInterrupted
 from agent.sim.faults import VEHICLE_KINDS, Fault
 from agent.sim.mission import MissionView
+from agent.sim.options import SimOptions, SimOutcome
 from agent.sim.procs import ManagedProcess, PortPool, Supervisor, tail_text
 from agent.sim.report import (
-    TARGET_TOLERANCE_M,
     FaultRecord,
-    TrackRow,
     UavFate,
     build_report,
-    last_own_plan,
-    merge_tracks,
     read_events,
-    read_track_rows,
-    tracks_enu,
-    write_track_csv,
+    uav_finished,
 )
 from agent.sim.status import EventTail, StatusBoard, StatusRenderer, TrackTail
+from agent.sim.summary import print_summary
+from agent.sim.track import TrackRow, merge_tracks, read_track_rows, tracks_enu, write_track_csv
 from agent.swarm.keys import id_order_key
 
-__all__ = [
-    "SimFailure",
-    "SimInterrupted",
-    "SimOptions",
-    "SimOutcome",
-    "print_summary",
-    "run_sim",
-    "uav_finished",
-]
+__all__ = ["run_sim"]
 
 log = logging.getLogger("agent.sim.orchestrator")
 
@@ -104,39 +93,6 @@ END_SETTLE_S = 5.0
 takes 3.3 s."""
 """A vehicle without a running agent that moved less than SETTLED_MOVE_M for this long
 (sim clock) [s] has finished what it will do: the run need not wait for it."""
-
-
-@dataclass(frozen=True)
-class SimOptions:
-    """One sim run, as the command line asked for it."""
-
-    mission_path: Path
-    speedup: float = 1.0
-    duration_s: float = 300.0
-    """Wall-clock limit of the flight, counted from the go [s]."""
-    faults: tuple[Fault, ...] = ()
-    """Checked and ordered by :func:`agent.sim.faults.build_schedule`."""
-    report: Path | None = None
-    track: Path | None = None
-    png: Path | None = None
-    quiet: bool = False
-    logs: Path | None = None
-    """Keep logs, events and tracks here; default a temporary directory kept only on failure."""
-    start_timeout_s: float = 60.0
-    """Wall-clock limit for every agent to see every other [s]."""
-    python: str = sys.executable
-    clock_skew_s: tuple[tuple[str, float], ...] = ()
-    """(uav, seconds) added to that agent's wall clock: shows that plans never compare clocks
-    across agents. Its events' t_s are skewed by as much (sped up)."""
-
-
-@dataclass(frozen=True)
-class SimOutcome:
-    """What ``run_sim`` hands back to the command line."""
-
-    exit_code: int
-    report: dict[str, Any]
-    work_dir: Path
 
 
 @dataclass
@@ -591,44 +547,6 @@ class _Run:
         return report
 
 
-def uav_finished(
-    events: Sequence[Mapping[str, Any]],
-    uav: str,
-    position: tuple[float, float, float] | None,
-    agent_live: bool,
-    settled: bool,
-) -> bool:
-    """Whether the run need not wait for ``uav`` any more.
-
-    With a running agent: its own ``target_reached`` after its latest own plan, and the ground
-    truth ``position`` within :data:`agent.sim.report.TARGET_TOLERANCE_M` of that plan's target.
-    Without one (killed, frozen): the ground truth at the last plan's target, or ``settled``
-    (come to rest: nothing will move it any more).
-    """
-    if not agent_live and settled:
-        return True
-    plan = last_own_plan(events, uav)
-    if plan is None or position is None:
-        return False
-    target = plan.get("target_enu")
-    if not isinstance(target, list) or len(target) < 2:
-        return False
-    if math.hypot(position[0] - float(target[0]), position[1] - float(target[1])) > (
-        TARGET_TOLERANCE_M
-    ):
-        return False
-    if not agent_live:
-        return True
-    t_plan = float(plan["t_s"])
-    return any(
-        e.get("kind") == "target_reached"
-        and e.get("observer") == uav
-        and e.get("uav", uav) == uav
-        and float(e["t_s"]) >= t_plan
-        for e in events
-    )
-
-
 def run_sim(opts: SimOptions, mission: MissionView, out: TextIO = sys.stdout) -> SimOutcome:
     """Run the swarm, always stop every process, write the outputs; return the exit code.
 
@@ -679,67 +597,3 @@ def run_sim(opts: SimOptions, mission: MissionView, out: TextIO = sys.stdout) ->
     if interrupted is not None:
         log.info("interrupted by %r", interrupted)
     return SimOutcome(0 if ok else 1, report, work_dir)
-
-
-def print_summary(out: TextIO, report: dict[str, Any], logs: Path | None) -> None:
-    """The human summary: verdict, separation, threats, epochs, replans, a per-UAV table."""
-    s = report["summary"]
-    uavs = report["uavs"]
-    live = [u for u, e in uavs.items() if e["agent"] == "running"]
-    reached = [u for u in live if uavs[u]["reached_target"]]
-    w = out.write
-    w(
-        f"\nswarmplan sim {report['mission']}: {'OK' if s['ok'] else 'FAILED'}  "
-        f"({len(reached)}/{len(live)} surviving UAVs reached their targets; ended: {s['ended']}, "
-        f"{s['wall_s']:.1f} s wall, x{report['speedup']:g})\n"
-    )
-    if s["min_separation_m"] is not None:
-        a, b = s["min_separation_uavs"]
-        w(
-            f"  min flown separation {s['min_separation_m']:.1f} m ({a}-{b} at "
-            f"t={s['min_separation_t_s']:.1f} s), "
-            f"d_s {s['safe_distance_m']:g} m: {'ok' if s['separation_ok'] else 'VIOLATED'}\n"
-        )
-    inside = "no sample inside" if s["threat_ok"] else f"{s['threat_samples']} samples inside"
-    w(f"  threats: {inside}\n")
-    if s["epochs"]:
-        w(
-            f"  epochs {s['epochs'][0]}..{s['epochs'][-1]}: digests "
-            f"{'agree' if s['digests_agree'] else 'DISAGREE'}\n"
-        )
-    for f in s["replan_worst_wall_s"]:
-        worst = f["all_accepted_wall_s"]
-        w(
-            f"  {f['fault']} {f['uav']} at t={f['fault_t_s']:.1f} s: "
-            + (
-                f"every survivor's new mission accepted after {worst:.2f} s wall "
-                f"({f['all_accepted_since_detection_wall_s'] or 0.0:.2f} s after detection)\n"
-                if worst is not None
-                else "not every survivor got a new mission accepted\n"
-            )
-        )
-        for r in s["replans"]:
-            if (r["fault"], r["uav"], r["fault_t_s"]) != (f["fault"], f["uav"], f["fault_t_s"]):
-                continue
-            parts = [
-                f"{k} {r[k + '_wall_s']:.3f}"
-                for k in ("detection", "epoch", "allocation", "planning", "upload")
-                if r[k + "_wall_s"] is not None
-            ]
-            w(f"    {r['survivor']:<8} " + (", ".join(parts) or "no replan seen") + " (wall s)\n")
-    w(
-        f"  {'uav':<8} {'reached':<8} {'missions':>8} {'epoch':>6} {'min_sep_m':>10} "
-        f"{'threat':<7} agent/vehicle\n"
-    )
-    for u, e in uavs.items():
-        sep = "-" if e["min_separation_m"] is None else f"{e['min_separation_m']:.1f}"
-        w(
-            f"  {u:<8} {str(e['reached_target']).lower():<8} {e['missions_uploaded']:>8} "
-            f"{e['final_epoch'] if e['final_epoch'] is not None else '-':>6} {sep:>10} "
-            f"{str(e['entered_threat']).lower():<7} {e['agent']}/{e['vehicle']}\n"
-        )
-    for p in s["problems"]:
-        w(f"  problem: {p}\n")
-    if logs is not None:
-        w(f"  logs, events and tracks: {logs}\n")
-    out.flush()

@@ -16,7 +16,8 @@ from typing import Any
 import numpy as np
 
 from agent.sim.mission import MissionView
-from agent.sim.report import Event, UavTrack
+from agent.sim.report import Event
+from agent.sim.track import UavTrack
 
 __all__ = ["draw_sim"]
 

@@ -16,7 +16,8 @@ from typing import Any, BinaryIO, TextIO
 
 import numpy as np
 
-from agent.sim.report import TrackRow, parse_event
+from agent.sim.report import parse_event
+from agent.sim.track import TrackRow
 
 __all__ = [
     "EventTail",
