@@ -11,6 +11,7 @@ import asyncio
 import logging
 import math
 import signal
+import sys
 from collections.abc import Sequence
 from typing import Any, cast
 
@@ -156,3 +157,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
     return asyncio.run(_amain(args, config))
 
+
+
+if __name__ == "__main__":
+    sys.exit(main())

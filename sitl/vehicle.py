@@ -19,9 +19,7 @@ import asyncio
 import contextlib
 import logging
 import math
-import sys
 import time
-from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from types import TracebackType
 from typing import Any
@@ -43,7 +41,7 @@ from sitl.telemetry import (
 )
 from sitl.track import TrackWriter
 
-__all__ = ["Vehicle", "VehicleConfig", "main"]
+__all__ = ["Vehicle", "VehicleConfig"]
 
 M = mavlink
 log = logging.getLogger("sitl.vehicle")
@@ -493,12 +491,7 @@ class Vehicle:
         self._reached_seen = self._state.reached_count
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``swarmplan-vehicle`` and ``python -m sitl.vehicle`` (see ``sitl.cli``)."""
-    from sitl.cli import main as cli_main
+if __name__ == "__main__":  # ``python -m sitl.vehicle``: the command line lives in sitl.cli
+    import runpy
 
-    return cli_main(argv)
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    runpy.run_module("sitl.cli", run_name="__main__", alter_sys=True)

@@ -1,4 +1,5 @@
-"""The whole coordination protocol over real Zenoh sessions: agreement, loss, hostile messages."""
+"""agent.runtime.link, the one swarm link: the whole coordination protocol over real Zenoh
+sessions (agreement, loss, hostile messages, a frozen announcer)."""
 
 from __future__ import annotations
 
@@ -157,7 +158,7 @@ FROZEN_AGENT = textwrap.dedent(
     """
     import asyncio, sys
     from agent.swarm.bus import Bus, BusConfig
-    from tests.test_epoch_zenoh import Node
+    from tests.test_runtime_link import Node
 
     async def main():
         cfg = BusConfig(listen=(sys.argv[1],), connect=(sys.argv[2],), lease_s=float(sys.argv[3]))
