@@ -208,3 +208,10 @@ def test_try_it_by_hand_in_a_fresh_virtual_environment(tmp_path: Path) -> None:
     fleet = {u.id for u in load_mission(repo / words[2]).fleet}
     assert set(report["uavs"]) == fleet
     assert all(u["reached_target"] for u in report["uavs"].values()), report["uavs"]
+
+
+def test_every_relative_link_of_the_readme_and_docs_exists() -> None:
+    for doc in [README, *sorted((ROOT / "docs").glob("*.md"))]:
+        for target in re.findall(r"\]\(([^)#:\s]+)(?:#[^)]*)?\)", doc.read_text()):
+            assert (doc.parent / target).exists(), f"{doc.name} links to missing {target}"
+    assert "docs/algorithms.md" in README.read_text() and "docs/benchmarks.md" in README.read_text()
