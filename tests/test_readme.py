@@ -128,7 +128,7 @@ def test_every_command_is_documented_and_every_documented_option_exists() -> Non
     parsers = sub_parsers()
     for command, heading in (("sim", "The local swarm: `swarmplan sim`"),
                              ("plan", "`swarmplan plan`: see what the swarm will do")):
-        documented = set(re.findall(r"`(--[a-z-]+)", section(text, heading)))
+        documented = set(re.findall(r"`(--[a-z0-9-]+)", section(text, heading)))
         known = {s for a in parsers[command]._actions for s in a.option_strings}
         assert documented, f"no options documented for {command}"
         assert documented <= known, f"{command}: README documents {documented - known}"

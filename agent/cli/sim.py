@@ -82,6 +82,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "directory, kept only when the run fails)",
     )
     parser.add_argument(
+        "--px4", type=Path, metavar="BUILD",
+        help="fly real PX4 SITL (SIH) instances from this px4_sitl_default build folder instead "
+        "of the project's vehicle simulator (verification by hand; at most 10 UAVs; faults: "
+        + ", ".join(PX4_FAULTS) + ")",
+    )
+    parser.add_argument(
         "--start-timeout-s",
         type=float,
         default=60.0,
@@ -130,6 +136,10 @@ def run(args: argparse.Namespace) -> int:
         )
     except FaultError as exc:
         return _bad(str(exc))
+    if args.px4 is not None:
+        problem = _px4_problem(args.px4, faults, len(mission.fleet))
+        if problem:
+            return _bad(problem)
     try:
         skews = tuple(_parse_skew(s) for s in args.clock_skew)
     except ValueError as exc:
@@ -147,6 +157,7 @@ def run(args: argparse.Namespace) -> int:
         logs=args.logs,
         start_timeout_s=args.start_timeout_s,
         clock_skew_s=skews,
+        px4=args.px4.resolve() if args.px4 is not None else None,
     )
     try:
         outcome = run_sim(opts, mission)
@@ -156,6 +167,27 @@ def run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:  # a second Ctrl-C while the report was being written
         return EXIT_FAILURE
     return outcome.exit_code
+
+
+PX4_FAULTS = ("kill-agent", "kill-uav", "freeze", "thaw", "join", "link-down", "link-up",
+              "hostile")
+"""What ``--px4`` can do to a real autopilot (the others need the project's simulator)."""
+
+
+def _px4_problem(build: Path, faults: list[Fault], fleet: int) -> str | None:
+    """Why ``--px4 build`` cannot fly this run, or None."""
+    from agent.sim.px4 import MAX_INSTANCES
+
+    if not (build / "bin" / "px4").exists() or not (build / "etc").is_dir():
+        return (f"--px4 {build}: no bin/px4 and etc/ there; give a PX4 px4_sitl_default build "
+                "folder (see sitl/README.md)")
+    other = sorted({f.kind for f in faults} - set(PX4_FAULTS))
+    if other:
+        return f"--px4: {', '.join('--' + k for k in other)} need the project's vehicle simulator"
+    joins = sum(f.kind == "join" for f in faults)
+    if fleet + joins > MAX_INSTANCES:
+        return f"--px4: {fleet + joins} UAVs; PX4 SITL gives at most {MAX_INSTANCES} instances"
+    return None
 
 
 def _parse_skew(text: str) -> tuple[str, float]:

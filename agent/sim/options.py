@@ -31,6 +31,9 @@ class SimOptions:
     start_timeout_s: float = 60.0
     """Wall-clock limit for every agent to see every other [s]."""
     python: str = sys.executable
+    px4: Path | None = None
+    """A PX4 ``px4_sitl_default`` build folder: fly real PX4 SIH instances instead of the
+    project's vehicle simulator (:mod:`agent.sim.px4`)."""
     clock_skew_s: tuple[tuple[str, float], ...] = ()
     """(uav, seconds) added to that agent's wall clock: shows that plans never compare clocks
     across agents. Its events' t_s are skewed by as much (sped up)."""

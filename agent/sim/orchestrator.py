@@ -57,6 +57,7 @@ from agent.sim.faults import VEHICLE_KINDS, Fault
 from agent.sim.mission import MissionView
 from agent.sim.options import SimOptions, SimOutcome
 from agent.sim.procs import ManagedProcess, PortPool, Supervisor, tail_text
+from agent.sim.px4 import Px4Instance, free_instances
 from agent.sim.report import (
     FaultRecord,
     UavFate,
@@ -107,6 +108,10 @@ class _Uav:
     track_path: Path
     joined: bool = False
     vehicle: ManagedProcess | None = None
+    """The vehicle simulator, or the PX4 instance with ``--px4``."""
+    relay: ManagedProcess | None = None
+    """With ``--px4``: the MAVLink relay that writes the ground truth (:mod:`sitl.relay`)."""
+    px4_instance: int | None = None
     agent: ManagedProcess | None = None
     agent_fate: Literal["running", "killed", "frozen", "crashed"] = "running"
     vehicle_fate: Literal["running", "killed", "crashed"] = "running"
@@ -201,6 +206,9 @@ class _Run:
 
     def _launch_vehicle(self, sup: Supervisor, u: _Uav) -> None:
         lat, lon, alt = pymap3d.enu2geodetic(u.start[0], u.start[1], 0.0, *self.mission.origin)
+        if self.opts.px4 is not None:
+            self._launch_px4(sup, u, (float(lat), float(lon), float(alt)))
+            return
         argv = [
             self.opts.python, "-m", "sitl.vehicle",
             "--port", str(u.udp_port),
@@ -213,6 +221,44 @@ class _Run:
             "--control-port", str(u.control_port),
         ]  # fmt: skip
         u.vehicle = sup.start(f"vehicle {u.uav}", argv, f"vehicle-{u.uav}.log")
+
+    def _launch_px4(self, sup: Supervisor, u: _Uav, home: tuple[float, float, float]) -> None:
+        """PX4 SIH instance and its relay (:mod:`agent.sim.px4`); the agent talks to the relay."""
+        assert self.opts.px4 is not None
+        taken = [p.px4_instance for p in self.uavs.values() if p.px4_instance is not None]
+        (u.px4_instance,) = free_instances(1, taken)
+        px4 = Px4Instance(self.opts.px4, u.px4_instance, home, self.work_dir / f"px4-{u.uav}",
+                          speed_factor=self.opts.speedup)
+        px4.folder.mkdir(parents=True, exist_ok=True)
+        u.vehicle = sup.start(f"px4 {u.uav}", px4.argv(), f"px4-{u.uav}.log", env=px4.env(),
+                              cwd=px4.folder)
+        argv = [
+            self.opts.python, "-m", "sitl.relay",
+            "--listen", str(px4.api_port),
+            "--agent-port", str(u.udp_port),
+            "--uav", u.uav,
+            "--track", str(u.track_path),
+            "--clock-epoch", f"{self.clock_epoch:.6f}",
+            "--speedup", f"{self.opts.speedup:g}",
+            "--control-port", str(u.control_port),
+            "--stats", str(self.work_dir / f"relay-{u.uav}.json"),
+        ]  # fmt: skip
+        u.relay = sup.start(f"relay {u.uav}", argv, f"relay-{u.uav}.log")
+
+    def px4_clocks(self) -> dict[str, Any]:
+        """Per UAV, PX4's clock against wall time as its relay measured it (``--px4``)."""
+        out: dict[str, Any] = {}
+        for u in self.uavs.values():
+            path = self.work_dir / f"relay-{u.uav}.json"
+            if u.relay is not None and path.exists():
+                import json
+
+                with contextlib.suppress(ValueError):
+                    stats = json.loads(path.read_text())
+                    out[u.uav] = {"clock_rate": stats.get("clock_rate"),
+                                  "slowest_rate": stats.get("slowest_rate"),
+                                  "instance": u.px4_instance}
+        return out
 
     def _launch_agent(self, sup: Supervisor, u: _Uav, peers: Sequence[_Uav]) -> None:
         argv = [
@@ -275,7 +321,7 @@ class _Run:
         return (float(e), float(n), float(up))
 
     def _check_exits(self, u: _Uav) -> None:
-        for proc, role in ((u.agent, "agent"), (u.vehicle, "vehicle")):
+        for proc, role in ((u.agent, "agent"), (u.vehicle, "vehicle"), (u.relay, "vehicle")):
             if proc is None or proc.expected_exit or proc.running():
                 continue
             proc.expected_exit = True  # report once
@@ -396,6 +442,8 @@ class _Run:
                 self.board.set_fate(u.uav, "killed")
                 if f.kind == "kill-uav" and u.vehicle is not None:
                     sup.kill(u.vehicle)
+                    if u.relay is not None:
+                        sup.kill(u.relay)
                     u.vehicle_fate = "killed"
                     self.board.set_fate(u.uav, "lost")
                     self.board.set_position(u.uav, None)
@@ -521,6 +569,8 @@ class _Run:
             wall_s=wall_s,
             unexpected_exits=self.unexpected,
         )
+        if self.opts.px4 is not None:
+            report["px4"] = self.px4_clocks()
         if ended == "interrupted":
             report["summary"]["ok"] = False
             report["summary"]["problems"].append("interrupted before the end")

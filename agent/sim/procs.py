@@ -23,7 +23,7 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
@@ -171,8 +171,10 @@ class Supervisor:
     ) -> None:
         self.stop_all()
 
-    def start(self, name: str, argv: Sequence[str], log_name: str) -> ManagedProcess:
-        """Start ``argv`` in its own session with stdout and stderr into ``log_dir/log_name``."""
+    def start(self, name: str, argv: Sequence[str], log_name: str, *,
+              env: Mapping[str, str] | None = None, cwd: Path | None = None) -> ManagedProcess:
+        """Start ``argv`` in its own session with stdout and stderr into ``log_dir/log_name``
+        (in ``cwd`` with ``env`` when given)."""
         log_path = self.log_dir / log_name
         # a Ctrl-C in the middle of Popen could leave a child we do not know of: hold it back
         old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD)
@@ -186,6 +188,8 @@ class Supervisor:
                     start_new_session=True,
                     preexec_fn=_child_setup,
                     close_fds=True,
+                    env=None if env is None else dict(env),
+                    cwd=cwd,
                 )
             proc = ManagedProcess(name=name, argv=tuple(argv), log_path=log_path, popen=popen)
             self.processes.append(proc)
