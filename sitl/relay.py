@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
+import itertools
 import json
 import logging
 import signal
@@ -69,7 +70,7 @@ class ClockRate:
     def slowest(self) -> float | None:
         """The lowest rate over any ``window_s`` window."""
         rates = [(b1 - b0) / (w1 - w0) for (w0, b0), (w1, b1)
-                 in zip(self.samples, self.samples[1:], strict=False) if w1 - w0 > 0.5]
+                 in itertools.pairwise(self.samples) if w1 - w0 > 0.5]
         return min(rates) if rates else None
 
 

@@ -5,6 +5,7 @@ the autopilot's clock it measures, and a link cut on its control port."""
 from __future__ import annotations
 
 import asyncio
+import itertools
 import json
 import socket
 import subprocess
@@ -68,8 +69,8 @@ async def test_mavsdk_flies_through_the_relay_which_writes_truth_and_cuts_the_li
     assert rows[0] == "t_s,uav,lat,lon,alt_m"
     t = [float(r.split(",")[0]) for r in rows[1:]]
     lat = [float(r.split(",")[2]) for r in rows[1:]]
-    assert len(t) > 20 and all(b > a for a, b in zip(t, t[1:], strict=False))
-    assert max(b - a for a, b in zip(t, t[1:], strict=False)) <= 1.0  # >= 5 rows a sim second
+    assert len(t) > 20 and all(b > a for a, b in itertools.pairwise(t))
+    assert max(b - a for a, b in itertools.pairwise(t)) <= 1.0  # >= 5 rows a sim second
     assert abs(lat[-1] - HOME.lat) < 1e-5  # the vehicle's own reports: at home, on the ground
     for _ in range(20):  # rewritten every half second
         rate = json.loads(stats.read_text())["clock_rate"]
