@@ -37,6 +37,7 @@ from planners.allocation import AllocationParams
 from planners.scene import Channel, Point2
 
 __all__ = [
+    "DEPARTURE_HOLD_S",
     "SLOT_SPACING_FACTOR",
     "WIDE_SLOT_SPACING_FACTOR",
     "allocation_digest",
@@ -62,6 +63,11 @@ _MAX_SLOTS = 100_000
 _ROUND_M = 6
 """Decimals [m] used to make geometric sort keys immune to float noise."""
 
+
+DEPARTURE_HOLD_S = 60.0
+"""Longest hold of a hovering swarm's departure past the plan clock's start [s]: a UAV still
+waiting for its higher-priority prefix then leaves on what it has
+(``agent.protocol.departure``); until then the higher-priority plans keep clear of its start."""
 
 def _natural_key(uav_id: str) -> tuple[tuple[object, ...], str]:
     parts = _DIGITS.split(uav_id)

@@ -31,6 +31,7 @@ __all__ = [
     "polyline_inside_polygon",
     "polyline_lengths",
     "polyline_times",
+    "polylines_distance",
     "segment_circle_distance",
     "segment_segment_distance",
     "segments_intersect",
@@ -138,6 +139,17 @@ def segment_segment_distance(
     a0_, a1_, b0_, b1_ = _arr(a0), _arr(a1), _arr(b0), _arr(b1)
     d = _endpoint_distance(a0_, a1_, b0_, b1_)
     return np.where(segments_intersect(a0_, a1_, b0_, b1_), 0.0, d)
+
+
+def polylines_distance(a: ArrayLike, b: ArrayLike) -> float:
+    """Smallest horizontal distance [m] between two polylines ``(k, 2+)`` and ``(l, 2+)``, in
+    space only (when they are there does not count)."""
+    p, q = _arr(a)[:, :2], _arr(b)[:, :2]
+    if len(p) < 2 or len(q) < 2:
+        p = p if len(p) >= 2 else np.vstack((p, p))
+        q = q if len(q) >= 2 else np.vstack((q, q))
+    d = segment_segment_distance(p[:-1, None], p[1:, None], q[None, :-1], q[None, 1:])
+    return float(d.min())
 
 
 def polyline_crosses_segment(paths: ArrayLike, gate: ArrayLike) -> NDArray[np.bool_]:

@@ -83,6 +83,19 @@ class PlannerParams:
     """A UAV that hovers at its start may wait there up to this long for peers to pass first,
     instead of detouring round them (``plan_own``'s ``may_wait``); 0: never waits [s]."""
 
+    route_first: bool = True
+    """Try the shortest route through the channel first (:mod:`planners.routes`), with waits
+    at the start and in lanes beside it, before any swarm search: exact, and milliseconds."""
+    route_turn_deg: float = 15.0
+    """Largest turn at a waypoint of a route's arcs (PX4 passes 15 degrees near cruise speed
+    with a 10 m acceptance radius) [deg]."""
+    lanes: int = 3
+    """Lanes beside the shortest route tried before the swarm search (0: only the route)."""
+    lane_width_m: float | None = None
+    """Distance between lanes [m]; None: d_s + ``separation_margin_m``."""
+    wait_step_s: float = 0.5
+    """Resolution of the search over the departure delay [s]."""
+
     corner_accel_m_s2: float = 3.0
     """The vehicle's horizontal acceleration (PX4 MPC_ACC_HOR, the sitl vehicle's): turns
     sharper than the vehicle flies on time cost ``v^2 / a`` metres per radian beyond

@@ -39,20 +39,24 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from planners.cornering import turn_excess_m
+from planners.cornering import MAX_TURN_DEG, turn_excess_m
 from planners.cost import CostModel
-from planners.fleet import priority_order, uav_seed
+from planners.fleet import DEPARTURE_HOLD_S, priority_order, uav_seed
 from planners.geometry import (
     FloatArray,
     min_distance_timed_batch,
     point_in_polygon,
+    point_segment_distance,
     polyline_times,
 )
 from planners.params import PlannerParams
 from planners.polish import polish, redistribute, snap_to_circles
 from planners.pso import optimise
+from planners.routes import flyable_polyline, lane_circles, route_through
 from planners.safety import Violation, check_trajectory, stack_trajectories
 from planners.scene import Channel, Scene, Trajectory, UavTask
+from planners.visibility import Circles
+from planners.waits import first_clear_delay
 
 __all__ = [
     "WAIT_PREFERENCE_S",
@@ -68,6 +72,7 @@ __all__ = [
     "merge_short_legs",
     "plan_fleet",
     "plan_own",
+    "route_plan",
 ]
 
 
@@ -322,6 +327,10 @@ def plan_own(
     in line.
     """
     t0 = time.perf_counter()
+    if params.route_first:
+        routed = route_plan(scene, task, channel, others, params, may_wait=may_wait)
+        if routed is not None:
+            return PlanResult(task.uav_id, routed, (), time.perf_counter() - t0)
     rng = np.random.default_rng(seed)
     wait_s = 0.0
     hints: tuple[FloatArray, ...] = ()
@@ -340,6 +349,79 @@ def plan_own(
                 now[0] is None or _waits_better(later[0], now[0], task, others, scene, params)):
             now = later
     return PlanResult(task.uav_id, now[0], now[1], time.perf_counter() - t0)
+
+
+def route_plan(scene: Scene, task: UavTask, channel: Channel | None,
+               others: Sequence[Trajectory], params: PlannerParams, *,
+               may_wait: bool = False) -> Trajectory | None:
+    """The shortest route through the channel, or a lane beside it, that keeps d_s plus the
+    margin from every peer, leaving at once or (``may_wait``) after the shortest delay that
+    does; None when none of them does (then the swarm search plans).
+
+    Waits come before lanes: a wait costs time, a lane length (issue: no UAV flies more than
+    1.05 L* when waiting would avoid the detour)."""
+    if _unavoidable(scene, task, others):
+        return None
+    clearance = scene.safe_distance_m + params.separation_margin_m
+    width = params.lane_width_m if params.lane_width_m is not None else clearance
+    parked = _parked_circles(task, others, clearance)
+    for lane in range(params.lanes + 1):
+        threats = lane_circles(scene, channel, params.threat_margin_m, lane, width)
+        xy = _route_round(task, channel, threats, parked, params.route_turn_deg)
+        if xy is None or not _turns_in(task, xy, params):
+            continue
+        traj = _trajectory(task, scene, xy[1:-1].ravel())
+        delay = first_clear_delay(traj, others, clearance,
+                                  params.max_wait_s if may_wait else 0.0, params.wait_step_s)
+        if delay is None:
+            continue
+        plan = replace(traj, depart_s=traj.depart_s + delay) if delay > 0.0 else traj
+        if not check_trajectory(scene, plan, channel, others):
+            return plan
+    return None
+
+
+def _turns_in(task: UavTask, xy: FloatArray, params: PlannerParams) -> bool:
+    """Whether a moving UAV turns into the route's first leg within the turn limit (a sharper
+    turn is for the swarm search, which shapes it)."""
+    if task.velocity is None or math.hypot(*task.velocity) <= 1.0:
+        return True
+    leg = xy[1] - xy[0]
+    v = np.asarray(task.velocity, dtype=np.float64)
+    cos = float(leg @ v) / max(float(np.hypot(*leg)) * float(np.hypot(*v)), 1e-9)
+    return cos >= math.cos(math.radians(MAX_TURN_DEG))
+
+
+def _route_round(task: UavTask, channel: Channel | None, threats: Circles, parked: Circles,
+                 turn_deg: float, rounds: int = 4) -> FloatArray | None:
+    """The flyable route round the threats and the parked peers it would pass too close to
+    (those are added a few at a time: the graph grows with the square of its circles)."""
+    use: list[int] = []
+    for _ in range(rounds):
+        circles = Circles.of([*threats.centers, *parked.centers[use]],
+                             [*threats.radii, *parked.radii[use]])
+        route = route_through(task.start, task.target, channel, circles)
+        if route is None:
+            return None
+        xy = flyable_polyline(route, turn_deg)
+        near = [k for k in range(len(parked)) if k not in use
+                and float(point_segment_distance(parked.centers[k], xy[:-1], xy[1:]).min())
+                < parked.radii[k]]
+        if not near:
+            return xy
+        use += near
+    return None
+
+
+def _parked_circles(task: UavTask, others: Sequence[Trajectory], clearance_m: float) -> Circles:
+    """Where the peers end (they hold there for good) and where peers hover, as circles the
+    route goes round, but those that hold the own start or target: no route avoids them (a
+    wait may)."""
+    ends = [(float(o.waypoints[-1, 0]), float(o.waypoints[-1, 1])) for o in others
+            if o.uav_id != task.uav_id and (math.isinf(o.until_s) or o.length_m < 1e-6)]
+    keep = [e for e in ends if math.dist(e, task.start) > clearance_m
+            and math.dist(e, task.target) > clearance_m]
+    return Circles.of(keep, [clearance_m + 0.5] * len(keep))
 
 
 def _arrival_s(traj: Trajectory) -> float:
@@ -375,8 +457,8 @@ def kept_separation_m(traj: Trajectory, others: Sequence[Trajectory], scene: Sce
     peers = [o for o in others if o.uav_id != traj.uav_id]
     if not peers:
         return enough
-    near = min_distance_timed_batch(traj.waypoints[None], traj.times()[None],
-                                    stack_trajectories(peers))
+    points, times = traj.timed()
+    near = min_distance_timed_batch(points[None], times[None], stack_trajectories(peers))
     return min(enough, float(near.min()))
 
 
@@ -395,8 +477,9 @@ def clear_wait(free: Trajectory, others: Sequence[Trajectory], clearance_m: floa
         return 0.0
     waits = np.arange(0.0, max_wait_s + 1e-9, step_s)
     stacked = stack_trajectories(peers)
-    paths = np.broadcast_to(free.waypoints, (len(waits), *free.waypoints.shape))
-    times = free.times()[None, :] + waits[:, None]
+    points, own_times = free.timed()
+    paths = np.broadcast_to(points, (len(waits), *points.shape))
+    times = own_times[None, :] + waits[:, None]
     short = np.maximum(clearance_m - min_distance_timed_batch(paths, times, stacked), 0.0)
     total = short.sum(axis=1)
     best = int(np.argmax(total <= total.min() + 1e-6))  # the first (shortest) best wait
@@ -504,10 +587,12 @@ def _unavoidable(
     return tuple(found)
 
 
-def _parked(task: UavTask, scene: Scene) -> Trajectory:
-    """A UAV without a plan stays at its start: later UAVs must keep clear of it."""
+def _parked(task: UavTask, scene: Scene, until_s: float = math.inf) -> Trajectory:
+    """A UAV without a plan stays at its start (up to ``until_s``): later UAVs must keep
+    clear of it."""
     p = np.array([[task.start[0], task.start[1], scene.cruise_altitude_m]] * 2)
-    return Trajectory(task.uav_id, p, speed_m_s=scene.speed_m_s, depart_s=task.depart_s)
+    return Trajectory(task.uav_id, p, speed_m_s=scene.speed_m_s, depart_s=task.depart_s,
+                      until_s=until_s)
 
 
 def plan_fleet(
@@ -530,11 +615,16 @@ def plan_fleet(
     by_id = {t.uav_id: t for t in tasks}
     committed: list[Trajectory] = []
     results: dict[str, PlanResult] = {}
-    for uid in priority_order(by_id):
+    order = priority_order(by_id)
+    for k, uid in enumerate(order):
         task = by_id[uid]
         channel = scene.channel(allocation[uid]) if uid in allocation else None
-        res = plan_own(scene, task, channel, committed, params, uav_seed(seed, uid),
-                       may_wait=True)
+        # The lower-priority UAVs still hover at their starts, as in the swarm's departure:
+        # they leave only after this one has planned (agent.protocol.departure).
+        waiting = [_parked(by_id[u], scene, until_s=task.depart_s + DEPARTURE_HOLD_S)
+                   for u in order[k + 1:]]
+        res = plan_own(scene, task, channel, [*committed, *waiting], params,
+                       uav_seed(seed, uid), may_wait=True)
         results[uid] = res
         committed.append(res.trajectory if res.trajectory is not None else _parked(task, scene))
     return results

@@ -43,7 +43,7 @@ class Violation:
 def stack_trajectories(trajectories: Sequence[Trajectory]) -> TimedPolylines:
     """The trajectories (waypoints, times and time limits) as one batch for
     :func:`planners.geometry.min_distance_timed_batch`."""
-    return stack_timed([(o.waypoints, o.times()) for o in trajectories],
+    return stack_timed([o.timed() for o in trajectories],
                        until_s=[o.until_s for o in trajectories])
 
 
@@ -53,8 +53,9 @@ def min_separation(a: Trajectory, b: Trajectory) -> tuple[float, float]:
     Both sit at their first waypoint before departure and hold at the last after arrival; only
     instants up to the earlier of their ``until_s`` count.
     """
-    return min_distance_timed(a.waypoints, a.times(), b.waypoints, b.times(),
-                              until_s=min(a.until_s, b.until_s))
+    pa, ta = a.timed()
+    pb, tb = b.timed()
+    return min_distance_timed(pa, ta, pb, tb, until_s=min(a.until_s, b.until_s))
 
 
 def check_trajectory(
@@ -95,9 +96,10 @@ def check_trajectory(
     peers = [o for o in others if o.uav_id != trajectory.uav_id]
     if peers:
         # One exact batched pass over all peers; the pairwise form names when, for violators.
-        stacked = stack_timed([(o.waypoints, o.times()) for o in peers],
+        stacked = stack_timed([o.timed() for o in peers],
                               until_s=[min(o.until_s, trajectory.until_s) for o in peers])
-        dists = min_distance_timed_batch(wp[None], trajectory.times()[None], stacked)[0]
+        points, times = trajectory.timed()
+        dists = min_distance_timed_batch(points[None], times[None], stacked)[0]
         for other, d_all in zip(peers, dists, strict=True):
             if d_all >= scene.safe_distance_m + 1e-9:
                 continue

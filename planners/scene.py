@@ -163,6 +163,11 @@ class Trajectory:
         ts = self.times()
         return np.array([np.interp(t_s, ts, self.waypoints[:, k]) for k in range(3)])
 
+    def timed(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(points (m, 3), times (m,))``: where the UAV is when, as a timed polyline (linear
+        in between, holding at both ends). Separation is judged on it."""
+        return self.waypoints, self.times()
+
     def clip_from(self, t0_s: float) -> Trajectory:
         """This trajectory from time ``t0_s`` on: its position then becomes the first waypoint.
 

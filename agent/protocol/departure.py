@@ -40,14 +40,16 @@ from typing import Literal
 from agent.protocol.horizon import HOVER_SPEED_M_S
 from agent.protocol.round import commit_trajectory
 from agent.swarm.messages import EpochAnnounce, PlanCommit
+from planners.fleet import DEPARTURE_HOLD_S
 from planners.safety import min_separation
 
 __all__ = ["HOLD_MAX_S", "Hold", "hold_decision", "is_departure_epoch", "settled"]
 
 Hold = Literal["go", "hold", "late"]
 
-HOLD_MAX_S = 60.0
-"""Longest hold past the plan clock's start [s, wall]: then a UAV leaves on what it has."""
+HOLD_MAX_S = DEPARTURE_HOLD_S
+"""Longest hold past the plan clock's start [s, wall]: then a UAV leaves on what it has
+(``planners.fleet.DEPARTURE_HOLD_S``, which ``swarmplan plan`` assumes too)."""
 
 
 def is_departure_epoch(announce: EpochAnnounce) -> bool:

@@ -135,7 +135,8 @@ def align_shift(trajectory: Trajectory, position_enu: Sequence[float], at_s: flo
     where the UAV is on its plan, and the shift moves that point's time to ``at_s``. A UAV
     within its deviation margin of the plan is placed to within that margin.
     """
-    xy = trajectory.waypoints[:, :2]
+    points, times = trajectory.timed()
+    xy = points[:, :2]
     p = np.asarray(position_enu[:2], dtype=np.float64)
     a, b = xy[:-1], xy[1:]
     d = point_segment_distance(p, a, b)
@@ -143,7 +144,7 @@ def align_shift(trajectory: Trajectory, position_enu: Sequence[float], at_s: flo
     seg = b[i] - a[i]
     seg_len = float(np.hypot(seg[0], seg[1]))
     frac = 0.0 if seg_len < 1e-9 else float(np.clip(np.dot(p - a[i], seg) / seg_len**2, 0, 1))
-    tau = float(trajectory.times()[i]) + frac * seg_len / trajectory.speed_m_s
+    tau = float(times[i] + frac * (times[i + 1] - times[i]))
     return at_s - tau
 
 
