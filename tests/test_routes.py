@@ -45,7 +45,8 @@ def test_one_circle_and_a_gate_beside_it_give_the_analytic_shortest(
 @st.composite
 def scenes(draw: st.DrawFn) -> tuple[Circles, tuple[float, float], tuple[float, float]]:
     n = draw(st.integers(1, 4))
-    centers, radii = [], []
+    centers: list[tuple[float, float]] = []
+    radii: list[float] = []
     for _ in range(n):
         c = (draw(st.floats(200.0, 1200.0)), draw(st.floats(-400.0, 400.0)))
         r = draw(st.floats(30.0, 150.0))
