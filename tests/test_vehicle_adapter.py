@@ -27,7 +27,14 @@ from agent.autopilot.mission_items import GeoPoint, MissionItemSpec, mission_dif
 from agent.autopilot.safety_gate import ApprovedMission, UploadLimits, check_mission
 from agent.autopilot.state import VehicleState
 from agent.autopilot.vehicle import OnShutdown, Vehicle
-from agent.errors import ConnectFailed, ConnectTimeout, LinkLost, UnsafeMission, UploadRefused
+from agent.errors import (
+    ConnectFailed,
+    ConnectTimeout,
+    LinkLost,
+    UnsafeMission,
+    UploadRefused,
+    VehicleTimeout,
+)
 from planners.scene import Geofence, Scene, Threat, Trajectory
 
 REPO = Path(__file__).resolve().parents[1]
@@ -326,3 +333,22 @@ async def test_a_mission_uploaded_as_the_last_one_ends_is_flown(vehicle: Vehicle
         and not s.mission_complete and _distance_m(s, north.items[0]) < 3.0,
         timeout_s=15.0, what="new item 0 reached")
     assert flying.in_air
+
+
+async def test_a_speed_command_slows_the_mission_and_a_parameter_is_set(vehicle: Vehicle) -> None:
+    await vehicle.set_param("MPC_XY_CRUISE", 8.0)
+    long_leg = _mission([(0.0, -150.0, 20.0), (600.0, -150.0, 20.0)], speed_m_s=10.0)
+    await vehicle.upload(long_leg)
+    await vehicle.arm_and_start()
+
+    def speed(s: VehicleState) -> float:
+        assert s.velocity_ned_m_s is not None
+        return math.hypot(s.velocity_ned_m_s[0], s.velocity_ned_m_s[1])
+
+    await vehicle.wait_for(lambda s: s.mission_current >= 1 and s.velocity_ned_m_s is not None
+                           and speed(s) > 6.0, timeout_s=20.0, what="cruising")
+    await vehicle.set_speed(3.0)
+    slowed = await vehicle.wait_for(lambda s: speed(s) < 3.6, timeout_s=10.0, what="slowed")
+    assert slowed.flight_mode == "MISSION"  # still on its mission, only slower
+    with pytest.raises(VehicleTimeout):  # PX4 (and the sitl) leave an unknown name unanswered
+        await vehicle.set_param("NO_SUCH_PARAM", 1.0, timeout_s=3.0)

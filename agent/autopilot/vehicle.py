@@ -54,6 +54,7 @@ from mavsdk.asyncio.plugins.mission import (
     MissionPlan,
     MissionResult,
 )
+from mavsdk.asyncio.plugins.param import ParamAsync, ParamError, ParamResult
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync, TelemetryError, TelemetryResult
 
 from agent.autopilot.mission_items import MissionItemSpec
@@ -118,6 +119,10 @@ _RESULTS: dict[type, tuple[frozenset[Any], Any]] = {
     TelemetryError: (
         frozenset({TelemetryResult.NO_SYSTEM, TelemetryResult.CONNECTION_ERROR}),
         TelemetryResult.TIMEOUT,
+    ),
+    ParamError: (
+        frozenset({ParamResult.NO_SYSTEM, ParamResult.CONNECTION_ERROR}),
+        ParamResult.TIMEOUT,
     ),
 }
 
@@ -224,6 +229,7 @@ class Vehicle:
         self._telemetry: Any = None
         self._mission: Any = None
         self._action: Any = None
+        self._param: Any = None
         self._direct: Any = None
         self._tasks: set[asyncio.Task[None]] = set()
         self._state = VehicleState()
@@ -276,6 +282,7 @@ class Vehicle:
         self._telemetry = TelemetryAsync(system)
         self._mission = MissionAsync(system)
         self._action = ActionAsync(system)
+        self._param = ParamAsync(system)
         self._direct = MavlinkDirectAsync(system)
         now = time.monotonic()
         connected = bool(await system.is_connected())
@@ -319,7 +326,7 @@ class Vehicle:
             log.warning("%s: shutdown action %s failed: %s", self.uav_id, self.on_shutdown, e)
 
     def _destroy(self) -> None:
-        for name in ("_direct", "_action", "_mission", "_telemetry"):
+        for name in ("_direct", "_param", "_action", "_mission", "_telemetry"):
             plugin = getattr(self, name)
             if plugin is not None:
                 plugin.destroy()
@@ -563,7 +570,7 @@ class Vehicle:
                 return await call()
         except TimeoutError as e:
             raise VehicleTimeout(f"{self.uav_id}: {what}", timeout_s) from e
-        except (ActionError, TelemetryError) as e:
+        except (ActionError, TelemetryError, ParamError) as e:
             link_results, timeout_result = _RESULTS[type(e)]
             if e.result in link_results:
                 raise LinkLost(f"{self.uav_id}: {what}: {e.result.name}") from e
@@ -756,6 +763,20 @@ class Vehicle:
         """Stop and hover where it is (PX4 AUTO/LOITER); start resumes towards the same item."""
         deadline_s = self.command_timeout_s if timeout_s is None else timeout_s
         await self._command("hold", lambda: self._action.hold(), deadline_s)
+
+    async def set_speed(self, speed_m_s: float, *, timeout_s: float | None = None) -> None:
+        """Fly the current mission (and what follows) at ``speed_m_s`` from now (DO_CHANGE_SPEED,
+        ``Action.set_current_speed``; PX4 follows within about 0.3 s). The next item reached
+        applies its own speed again."""
+        deadline_s = self.command_timeout_s if timeout_s is None else timeout_s
+        await self._command(f"set speed {speed_m_s:.2f} m/s",
+                            lambda: self._action.set_current_speed(float(speed_m_s)), deadline_s)
+
+    async def set_param(self, name: str, value: float, *, timeout_s: float | None = None) -> None:
+        """Set a float parameter of the autopilot (e.g. MPC_XY_CRUISE)."""
+        deadline_s = self.command_timeout_s if timeout_s is None else timeout_s
+        await self._command(f"set {name} = {value:g}",
+                            lambda: self._param.set_param_float(name, float(value)), deadline_s)
 
     async def return_to_launch(self, *, timeout_s: float | None = None) -> None:
         """Fly home and land (PX4 climbs to its RTL altitude first)."""
