@@ -94,6 +94,38 @@ def test_a_burst_of_changes_is_folded_but_not_delayed_past_max_delay() -> None:
     assert dues(m.poll(1.0)) == [] and m.next_deadline_s() is None  # nothing left to announce
 
 
+def test_the_first_epoch_waits_for_the_peers_still_climbing() -> None:
+    """Issue 15: uav2 was up first, had not heard uav1, uav3 and uav4 were up too (0.2 s of
+    debounce against 0.5 s between drains of idle States) and announced epoch 1 alone; in a
+    3-UAV run epoch 1 flew with uav1 and uav2 only. The first epoch holds the whole fleet that
+    launched: it waits for live peers not ready yet (up to first_wait_s)."""
+    m2 = EpochMachine("uav2")
+    assert dues(m2.notify_live({"uav2"}, 0.0, pending={"uav1", "uav3", "uav4"})) == []
+    assert all(dues(m2.poll(t / 10)) == [] for t in range(1, 30))  # uav1 will announce
+    m1 = EpochMachine("uav1")
+    m1.notify_live({"uav1", "uav2"}, 1.0, pending={"uav3", "uav4"})
+    assert m1.next_deadline_s() == approx(1.0 + P.first_wait_s)
+    assert dues(m1.poll(1.5)) == []
+    m1.notify_live({"uav1", "uav2", "uav3", "uav4"}, 2.0)
+    (due,) = dues(m1.poll(2.0 + P.debounce_s))
+    assert due.epoch == 1 and due.members == ("uav1", "uav2", "uav3", "uav4")
+
+
+def test_a_peer_that_never_comes_up_delays_the_first_epoch_by_first_wait_s_only() -> None:
+    m = EpochMachine("uav1")
+    m.notify_live({"uav1", "uav2"}, 0.0, pending={"uav3"})
+    steps = round(P.first_wait_s * 10)
+    assert all(dues(m.poll(t / 10 - 0.01)) == [] for t in range(1, steps + 1))  # 10 Hz polls
+    (due,) = dues(m.poll(P.first_wait_s))
+    assert due.members == ("uav1", "uav2")
+    # Once any epoch exists (a joiner, an agent restarted in flight) nobody waits.
+    j = EpochMachine("uav1")
+    j.notify_state(state("uav2", 3, "uav2"), 0.0)
+    j.notify_live({"uav1", "uav2"}, 0.0, pending={"uav3"})
+    (due,) = dues(j.poll(P.debounce_s))
+    assert due.epoch == 4 and due.members == ("uav1", "uav2")
+
+
 def test_stale_racing_foreign_and_far_future_announcements() -> None:
     m = EpochMachine("uav3")
     members = ("uav1", "uav2", "uav3")

@@ -22,7 +22,11 @@ included) is the announcer. It announces when
 
 after a debounce: it waits until the live set has been stable for ``debounce_s``, but never more
 than ``max_delay_s`` after the first change, so close changes are folded into one epoch and a
-single change costs exactly ``debounce_s``. The new epoch number is one more than any epoch
+single change costs exactly ``debounce_s``. The very first epoch (none announced or reported
+anywhere yet: the fleet's departure) also waits for the peers that are live but not ready yet
+(``notify_live``'s ``pending``: still climbing to cruise altitude), up to ``first_wait_s`` after
+this agent got ready, so that it holds the whole fleet that launched together; a peer slower
+than that joins in the next epoch. The new epoch number is one more than any epoch
 number it has seen (in announcements or states), so it beats everything in flight. The
 announcement carries the members (in priority order), the announcer's snapshot of where each
 member will be when the plan takes effect, the seed (``round_seed(base_seed, epoch)``), and
@@ -152,6 +156,9 @@ class EpochParams:
     """A gap between two calls longer than this means this agent was frozen [s]."""
     rejoin_quiet_s: float = 1.0
     """After such a gap, listen this long before announcing [s]."""
+    first_wait_s: float = 10.0
+    """Longest wait of the first epoch for live peers not ready yet, counted from this agent's
+    first ``notify_live`` [s]."""
     max_epoch_jump: int = 1000
     base_seed: int = 0
     max_buffered_epochs: int = 4
@@ -229,6 +236,10 @@ class EpochMachine:
         self._republished_s = -1e9
         self._last_call_s: float | None = None
         self._quiet_until_s = -1e9
+        self._pending: frozenset[str] = frozenset()
+        """Live peers not ready yet (``notify_live``): the first epoch waits for them."""
+        self._ready_s: float | None = None
+        """When this agent first took part (its first ``notify_live``) [s]."""
 
     # ------------------------------------------------------------------ queries
 
@@ -263,7 +274,11 @@ class EpochMachine:
         if not self.is_announcer or not self._announce_needed() or first is None or last is None:
             return None
         p = self.params
-        return max(self._quiet_until_s, min(last + p.debounce_s, first + p.max_delay_s))
+        due_s = max(self._quiet_until_s, min(last + p.debounce_s, first + p.max_delay_s))
+        if self._awaiting_fleet(due_s):
+            assert self._ready_s is not None
+            return self._ready_s + p.first_wait_s
+        return due_s
 
     def agreement(self) -> Agreement | None:
         """Digest agreement of the current epoch (None before adoption or own digest)."""
@@ -299,9 +314,16 @@ class EpochMachine:
     def _too_far(self, epoch: int) -> bool:
         return self.highest_seen > 0 and epoch > self.highest_seen + self.params.max_epoch_jump
 
-    def notify_live(self, live: Iterable[str], now_s: float) -> list[Action]:
-        """The agent's current live set (its own id is always included)."""
+    def notify_live(
+        self, live: Iterable[str], now_s: float, pending: Iterable[str] = ()
+    ) -> list[Action]:
+        """The agent's current live set (its own id is always included), and the live peers
+        that are not ready to take part yet (on their way up), which the first epoch waits for.
+        """
         self._tick(now_s)
+        if self._ready_s is None:
+            self._ready_s = now_s
+        self._pending = frozenset(pending) - {self.me}
         ordered = _order([*live, self.me])
         if ordered != self.live:
             self.live = ordered
@@ -449,6 +471,12 @@ class EpochMachine:
         cur = self.current
         return cur is None or cur.members != self.live or self._conflict is not None
 
+    def _awaiting_fleet(self, now_s: float) -> bool:
+        """Whether the first epoch still waits for live peers not ready yet (module docs)."""
+        return (self.current is None and self.highest_seen == 0
+                and bool(self._pending - set(self.live)) and self._ready_s is not None
+                and now_s < self._ready_s + self.params.first_wait_s - _EPS_S)
+
     def poll(self, now_s: float) -> list[Action]:
         """Timers: an announcement due, a republication due. Call periodically."""
         self._tick(now_s)
@@ -457,7 +485,7 @@ class EpochMachine:
         if not self.is_announcer:
             self._change_first_s = self._change_last_s = None
             return []
-        if now_s < self._quiet_until_s:
+        if now_s < self._quiet_until_s or self._awaiting_fleet(now_s):
             return []
         if self._announce_needed():
             if self._change_first_s is None:

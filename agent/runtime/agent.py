@@ -92,6 +92,13 @@ _PEER_STATES_WAIT_S = 1.0
 """Longest wait at the launch for a State from every live peer (is the swarm flying?) [s]."""
 _DEVIATION_COOLDOWN_S = 3.0
 """At most one replan per lower peer hovering across the own plan this often [s]."""
+_FIRST_EPOCH_WAIT_S = 10.0
+"""Longest wait at cruise altitude, before the first epoch, for live peers still on their way
+up [s, wall]. The fleet launches together (within the launch inputs and ``_PEER_STATES_WAIT_S``)
+and climbs alike; the first epoch used to take whoever the announcer had heard was up when its
+debounce ended (0.2 s after its own climb, while States of idle peers are drained every 0.5 s),
+and flew without the others (epoch 1 lacked UAVs in 30 of 40 loaded 4-UAV runs), so that the
+swarm's first allocation was not the one ``swarmplan plan`` printed."""
 
 
 @dataclass(frozen=True)
@@ -139,6 +146,7 @@ class Agent:
             bus, mission.name, self.me, listener=self, own=lambda: self.ownship.report(),
             status=lambda: self.status,
             params=EpochParams(debounce_s=a.debounce_s, max_delay_s=max(2 * a.debounce_s, 0.4),
+                               first_wait_s=_FIRST_EPOCH_WAIT_S,
                                base_seed=mission.allocation.seed),
             conflicts=lambda own, other: holder[0].conflicts(own, other),
             # Defence in depth: a commit the mission's vehicles could not fly never reaches a
@@ -350,6 +358,12 @@ class Agent:
                     # commit wait, and so does a departure hold.)
                     timeout = min(_ROUND_POLL_S, until_start_s) if until_start_s > 0.0 \
                         else _ROUND_POLL_S
+                if rnd.needs_plan and timeout is None:
+                    # A replan that came out infeasible (or could not start) leaves the round
+                    # dirty: try again (an infeasible plan has slept a second already). Waiting
+                    # for the next commit left a UAV on a plan a higher one had crossed, once
+                    # for good (6.2 m flown), and others 15-29 s outside the geofence.
+                    timeout = _ROUND_POLL_S
                 if self.replan.forced:
                     timeout = 0.0  # now, not at the next unrelated message
                 with contextlib.suppress(TimeoutError):

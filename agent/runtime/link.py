@@ -252,10 +252,19 @@ class SwarmLink:
         self.last_commit[self.me] = commit
         self.publish(keys.Topic.PLAN, commit)
 
+    def pending(self, participants: set[str]) -> set[str]:
+        """Live UAVs that do not take part yet (waiting, taking off, or no State heard): the
+        fleet's first epoch waits for them (``EpochParams.first_wait_s``)."""
+        return {u for u in self.membership.live
+                if u != self.me and not self.duplicated(u)} - participants
+
     def feed_live(self) -> None:
-        """The live set to the machine (only while taking part in rounds)."""
+        """The live set to the machine (only while taking part in rounds), and the live peers
+        not ready yet."""
         if self.ready:
-            self._act(self.machine.notify_live(self.participants(), self.clock()))
+            participants = self.participants()
+            self._act(self.machine.notify_live(participants, self.clock(),
+                                               pending=self.pending(participants)))
 
     def emit(self, kind: str, **fields: object) -> None:
         if self.events is not None:
