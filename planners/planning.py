@@ -371,8 +371,11 @@ def route_plan(scene: Scene, task: UavTask, channel: Channel | None,
         if xy is None or not _turns_in(task, xy, params):
             continue
         traj = _trajectory(task, scene, xy[1:-1].ravel())
+        # a peer that never moves has no tracking error: half the margin covers the own
         delay = first_clear_delay(traj, others, clearance,
-                                  params.max_wait_s if may_wait else 0.0, params.wait_step_s)
+                                  params.max_wait_s if may_wait else 0.0, params.wait_step_s,
+                                  still_clearance_m=scene.safe_distance_m
+                                  + 0.5 * params.separation_margin_m)
         if delay is None:
             continue
         plan = replace(traj, depart_s=traj.depart_s + delay) if delay > 0.0 else traj

@@ -27,12 +27,22 @@ def sample_positions(traj: Trajectory, grid_s: FloatArray) -> FloatArray:
     return np.stack([np.interp(grid_s, times, points[:, k]) for k in range(3)], axis=1)
 
 
+def clearances(others: Sequence[Trajectory], clearance_m: float,
+               still_clearance_m: float | None) -> FloatArray:
+    """Per peer the distance to keep: ``still_clearance_m`` from one that never moves (a
+    hover or a parked UAV has no tracking error to cover), ``clearance_m`` from the rest."""
+    still = clearance_m if still_clearance_m is None else still_clearance_m
+    return np.array([still if o.length_m < 1e-6 else clearance_m for o in others])
+
+
 def clear_delays(traj: Trajectory, others: Sequence[Trajectory], clearance_m: float,
                  max_delay_s: float, step_s: float = 0.5,
-                 start_s: float = 0.0) -> tuple[FloatArray, FloatArray]:
-    """The delays ``start_s, start_s + step, ..., max_delay_s`` [s] and, per delay, the sampled
-    smallest distance [m] of ``traj`` (leaving that much later) to every peer, capped at
-    ``clearance_m``."""
+                 start_s: float = 0.0,
+                 still_clearance_m: float | None = None) -> tuple[FloatArray, FloatArray]:
+    """The delays ``start_s, start_s + step, ..., max_delay_s`` [s] and, per delay, how much
+    of its clearance [m] ``traj`` (leaving that much later) keeps at worst, sampled, from any
+    peer, plus ``clearance_m``, capped at ``clearance_m`` (so ``>= clearance_m`` means clear;
+    see :func:`clearances`)."""
     delays = np.arange(start_s, max_delay_s + 1e-9, step_s)
     peers = [o for o in others if o.uav_id != traj.uav_id]
     if not peers:
@@ -47,8 +57,9 @@ def clear_delays(traj: Trajectory, others: Sequence[Trajectory], clearance_m: fl
     idx = np.clip(np.arange(len(grid))[None, :] - shift[:, None], 0, len(grid) - 1)
     moved = own[idx]  # (W, G, 3): leaving ``delay`` later, hovering at the start before
     d = np.linalg.norm(moved[:, :, None, :] - theirs[None], axis=-1)  # (W, G, m)
-    d = np.where(alive[None], d, np.inf)
-    return delays, np.minimum(d.min(axis=(1, 2)), clearance_m)
+    need = clearances(peers, clearance_m, still_clearance_m)
+    d = np.where(alive[None], d - need[None, None, :], np.inf)
+    return delays, np.minimum(d.min(axis=(1, 2)) + clearance_m, clearance_m)
 
 
 def near_in_space(traj: Trajectory, others: Sequence[Trajectory],
@@ -62,27 +73,30 @@ def near_in_space(traj: Trajectory, others: Sequence[Trajectory],
 
 def first_clear_delay(traj: Trajectory, others: Sequence[Trajectory], clearance_m: float,
                       max_delay_s: float, step_s: float = 0.5,
-                      chunk: int = 16) -> float | None:
+                      chunk: int = 16, still_clearance_m: float | None = None) -> float | None:
     """The smallest delay [s] after which ``traj`` keeps ``clearance_m`` from every peer at
     every instant (sampled, then the exact distance confirms it); None if none up to
     ``max_delay_s`` does. No delay is tried first exactly (the common case), then the delays
-    in chunks of ``chunk``."""
+    in chunks of ``chunk``. A peer that never moves needs only ``still_clearance_m``
+    (:func:`clearances`)."""
     peers = near_in_space(traj, others, clearance_m)
     if not peers:
         return 0.0
     stacked = stack_trajectories(peers)
+    need = clearances(peers, clearance_m, still_clearance_m)
     points, times = traj.timed()
 
     def exact_ok(delay_s: float) -> bool:
-        d = min_distance_timed_batch(points[None], (times + delay_s)[None], stacked)
-        return float(d.min()) >= clearance_m - 1e-6
+        d = min_distance_timed_batch(points[None], (times + delay_s)[None], stacked)[0]
+        return bool(np.all(d >= need - 1e-6))
 
     if exact_ok(0.0):
         return 0.0
     first = step_s
     while first <= max_delay_s + 1e-9:
         last = min(max_delay_s, first + (chunk - 1) * step_s)
-        delays, reach = clear_delays(traj, peers, clearance_m, last, step_s, start_s=first)
+        delays, reach = clear_delays(traj, peers, clearance_m, last, step_s, start_s=first,
+                                     still_clearance_m=still_clearance_m)
         for k in np.nonzero(reach >= clearance_m - 1e-9)[0]:
             if exact_ok(float(delays[k])):
                 return float(delays[k])
