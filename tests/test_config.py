@@ -92,6 +92,41 @@ def test_all_errors_at_once_with_lines() -> None:
     assert any(f"(line {line})" in e for e in errors if e.startswith("threats[0]"))
 
 
+def test_a_start_in_a_threat_outside_the_start_area_is_named_twice() -> None:
+    data = yaml.safe_load(PAPER4.read_text(encoding="utf-8"))
+    data["fleet"][2]["start"] = [600.0, 0.0]
+    with pytest.raises(MissionError) as exc:
+        parse_mission(yaml.safe_dump(data))
+    about = [e for e in exc.value.errors if e.startswith("fleet[2].start: [600, 0] is ")]
+    assert any("outside start_area" in e for e in about), exc.value.errors
+    assert any("inside threat 'radar'" in e for e in about), exc.value.errors
+
+
+def test_ints_stand_for_floats_and_4e_3_is_a_number() -> None:
+    text = PAPER4.read_text(encoding="utf-8")
+    assert "radius_m: 200.0" in text and "energy_coefficient: 4.0e-3" in text
+    # 4e-3 is a string to YAML 1.1 (PyYAML), a number to YAML 1.2 and to editors
+    _, mission = parse_mission(text.replace("radius_m: 200.0", "radius_m: 200")
+                               .replace("energy_coefficient: 4.0e-3", "energy_coefficient: 4e-3"))
+    assert mission.scene.threats[0].radius_m == 200.0
+    assert mission.allocation.energy_coefficient == 4e-3
+
+
+@pytest.mark.parametrize(("original", "broken", "field"), [
+    ("radius_m: 200.0", 'radius_m: "200"', "threats[0].radius_m"),
+    ("radius_m: 200.0", "radius_m: true", "threats[0].radius_m"),
+    ("seed: 0}", "seed: 0.0}", "allocation.seed"),
+    ("seed: 0}", 'seed: "0"}', "allocation.seed"),
+    ("polish: true", "polish: 1", "planner.polish"),
+])
+def test_numbers_and_flags_are_strict(original: str, broken: str, field: str) -> None:
+    text = PAPER4.read_text(encoding="utf-8")
+    assert original in text
+    with pytest.raises(MissionError) as exc:
+        parse_mission(text.replace(original, broken, 1))
+    assert any(e.startswith(f"{field}: ") for e in exc.value.errors), exc.value.errors
+
+
 def test_defaults_fill_what_an_operator_leaves_out() -> None:
     data = yaml.safe_load(PAPER4.read_text(encoding="utf-8"))
     for key in ("channels", "allocation", "planner", "agent"):
@@ -125,6 +160,7 @@ def test_generated_gates_touch_their_threat_beside_the_route(heading: float, rad
         "cruise": {"altitude_m": 30.0, "speed_m_s": 10.0}, "safe_distance_m": 20.0,
         "threats": threats, "start_area": {"center": [0.0, 0.0], "radius_m": 40.0},
         "target_area": {"center": list(target), "radius_m": 40.0},
+        "fleet": [{"id": "uav1", "start": [0.0, 0.0]}],
         "geofence": {"polygon": [[-half, -half], [2 * half, -half], [2 * half, 2 * half],
                                  [-half, 2 * half]]} if d[0] >= 0 and d[1] >= 0 else
         {"polygon": [[-2 * half, -2 * half], [2 * half, -2 * half], [2 * half, 2 * half],

@@ -40,7 +40,8 @@ def test_bad_input_exits_2_and_writes_nothing(mutate: str, tmp_path: Path,
     assert main(args) == 2
     assert list(out.iterdir()) == []
     err = capsys.readouterr().err
-    expected = {"invalid": "threats[0].radius_m", "no-fleet": "fleet: is empty",
+    expected = {"invalid": "threats[0].radius_m",
+                "no-fleet": "fleet: [] must list at least one UAV",
                 "missing-dir": "does not exist", "negative-seed": "--seed -3"}[mutate]
     assert expected in err
 

@@ -235,10 +235,7 @@ def run(args: argparse.Namespace) -> int:
         mission = load_mission(args.mission)
     except MissionError as exc:
         return _bad_input(args.mission, exc.errors)
-    errors = _check_outputs(args)
-    if not mission.fleet:
-        errors.insert(0, "fleet: is empty; plan needs the UAVs and their starts "
-                         "(fleet: [{id: uav1, start: [e, n]}, ...])")
+    errors = _check_outputs(args)  # an empty fleet is an invalid mission already
     if errors:
         return _bad_input(args.mission, errors)
     try:

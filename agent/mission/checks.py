@@ -210,13 +210,14 @@ def _check_areas(spec: MissionSpec) -> list[Problem]:
     poly = np.asarray(spec.geofence.polygon, dtype=np.float64)
     for field in ("start_area", "target_area"):
         area = getattr(spec, field)
-        for th in spec.threats:
+        for k, th in enumerate(spec.threats):
             gap = math.dist(area.center, th.center) - th.radius_m - area.radius_m
             if gap < 0:
                 problems.append(Problem(
                     (field,), f"circle at {_fmt(area.center)} r {area.radius_m:g} m overlaps "
                     f"threat {th.name!r} (centre {_fmt(th.center)}, r {th.radius_m:g} m) by "
-                    f"{-gap:.1f} m; move it away or shrink radius_m"))
+                    f"{-gap:.1f} m; move it away, or shrink {field}.radius_m or "
+                    f"threats[{k}].radius_m"))
         if not _circle_inside(area.center, area.radius_m, poly):
             problems.append(Problem(
                 (field,), f"circle at {_fmt(area.center)} r {area.radius_m:g} m is not inside "
@@ -238,6 +239,13 @@ def _check_fleet(spec: MissionSpec,
             problems.append(Problem(("fleet", i, "start"),
                                     f"{_fmt(uav.start)} is {off:.1f} m outside start_area "
                                     f"(centre {_fmt(sa.center)}, r {sa.radius_m:g} m)"))
+        for th in spec.threats:
+            depth = th.radius_m - math.dist(uav.start, th.center)
+            if depth > 0:  # inside the start area only when the area overlaps it (reported)
+                problems.append(Problem(("fleet", i, "start"),
+                                        f"{_fmt(uav.start)} is {depth:.1f} m inside threat "
+                                        f"{th.name!r} (centre {_fmt(th.center)}, r "
+                                        f"{th.radius_m:g} m); move it out of the threat"))
         for j in range(i):
             gap = math.dist(uav.start, spec.fleet[j].start)
             if gap < d_s:

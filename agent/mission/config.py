@@ -172,6 +172,12 @@ def _construct_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode) -> dict[
 
 
 _StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+# YAML 1.1 (PyYAML) reads 4e-3 as a string, YAML 1.2 and every editor as a number. The schema's
+# numbers are strict (a string is an error), so without this `energy_coefficient: 4e-3` would
+# be refused.
+_StrictLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float", re.compile(r"^[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+$"),
+    list("-+0123456789"))
 
 
 def _unreadable(text: str, source: str, exc: yaml.reader.ReaderError) -> MissionError:
@@ -309,7 +315,15 @@ def _describe(err: Mapping[str, Any]) -> str:
     if kind == "string_pattern_mismatch":
         msg = ("must use only lower-case letters, digits, '-' and '_'" if loc == ("mission",)
                else "must use only letters, digits, '-' and '_'")
+    elif kind in _STRICT_TYPES and isinstance(err["input"], str):
+        msg = f"{msg}, not a string; write it without quotes"
+    elif kind == "too_short" and loc == ("fleet",):
+        msg = "must list at least one UAV: fleet: [{id: uav1, start: [east, north]}, ...]"
     return f"{_path(loc)}: {_show(err['input'])} {msg}"
+
+
+_STRICT_TYPES = {"float_type", "int_type", "bool_type"}
+"""Errors of the strict number and flag types (a quoted "150" is a string in YAML)."""
 
 
 def _with_line(text: str, node: yaml.Node | None, loc: Sequence[str | int]) -> str:

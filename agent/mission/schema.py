@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, StringConstraints
+from pydantic import BaseModel, ConfigDict, Field, Strict, StringConstraints
 
 __all__ = [
     "AgentSpec",
@@ -31,14 +31,20 @@ __all__ = [
     "json_schema",
 ]
 
-Finite = Annotated[float, Field(allow_inf_nan=False)]
-Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+Number = Annotated[float, Strict()]
+"""A YAML number: an int or a float, never a string ("150"), a bool or null (strict mode)."""
+Count = Annotated[int, Strict()]
+"""A YAML integer: never a float (3.0), a string or a bool."""
+Flag = Annotated[bool, Strict()]
+"""A YAML boolean (true/false), never a string or a number."""
+Finite = Annotated[Number, Field(allow_inf_nan=False)]
+Positive = Annotated[Number, Field(gt=0, allow_inf_nan=False)]
 MAX_EXTENT_M = 100_000.0
 """How far from the origin a mission may reach [m]: a multirotor mission is kilometres wide,
 and the local ENU plane is a flat-earth approximation. Farther coordinates (1e300 m) used to
 overflow the geometry checks instead of being refused."""
-Coordinate = Annotated[float, Field(ge=-MAX_EXTENT_M, le=MAX_EXTENT_M, allow_inf_nan=False)]
-Extent = Annotated[float, Field(gt=0, le=MAX_EXTENT_M, allow_inf_nan=False)]
+Coordinate = Annotated[Number, Field(ge=-MAX_EXTENT_M, le=MAX_EXTENT_M, allow_inf_nan=False)]
+Extent = Annotated[Number, Field(gt=0, le=MAX_EXTENT_M, allow_inf_nan=False)]
 Vec2 = tuple[Coordinate, Coordinate]
 """A horizontal point [east, north] in metres from the origin."""
 
@@ -62,8 +68,8 @@ class _Strict(BaseModel):
 class OriginSpec(_Strict):
     """The geodetic point that ENU (0, 0, 0) stands for."""
 
-    lat: Annotated[float, Field(ge=-90, le=90, description="Latitude, WGS-84 [deg].")]
-    lon: Annotated[float, Field(ge=-180, le=180, description="Longitude, WGS-84 [deg].")]
+    lat: Annotated[Number, Field(ge=-90, le=90, description="Latitude, WGS-84 [deg].")]
+    lon: Annotated[Number, Field(ge=-180, le=180, description="Longitude, WGS-84 [deg].")]
     alt: Annotated[Finite, Field(description="Altitude above mean sea level [m].")]
 
 
@@ -132,22 +138,22 @@ class AllocationSpec(_Strict):
         Field(description="alpha [1/m]: capacity e_ij = min(1, 1/(alpha * d_ij)), d_ij the "
               "distance to the gate midpoint."),
     ] = 4e-3
-    iterations: Annotated[int, Field(ge=1, le=1_000_000, description="MCTS iterations.")] = 1000
-    seed: Annotated[int, Field(ge=0, description="Seed shared by every agent of a round.")] = 0
+    iterations: Annotated[Count, Field(ge=1, le=1_000_000, description="MCTS iterations.")] = 1000
+    seed: Annotated[Count, Field(ge=0, description="Seed shared by every agent of a round.")] = 0
 
 
 class PlannerSpec(_Strict):
     """Trajectory planning by (Know-)PSO."""
 
-    particles: Annotated[int, Field(ge=2, le=10_000, description="Swarm size.")] = 50
-    iterations: Annotated[int, Field(ge=1, le=100_000, description="PSO iterations.")] = 200
+    particles: Annotated[Count, Field(ge=2, le=10_000, description="Swarm size.")] = 50
+    iterations: Annotated[Count, Field(ge=1, le=100_000, description="PSO iterations.")] = 200
     waypoints: Annotated[
-        int, Field(ge=1, le=50, description="Interior waypoints between start and target.")
+        Count, Field(ge=1, le=50, description="Interior waypoints between start and target.")
     ] = 6
     variant: Annotated[
         Literal["know-pso", "pso"], Field(description="Know-PSO (eqs. 5-8) or plain PSO.")
     ] = "know-pso"
-    polish: Annotated[bool, Field(description="Locally refine the best particle.")] = True
+    polish: Annotated[Flag, Field(description="Locally refine the best particle.")] = True
     threat_margin_m: Annotated[
         Finite,
         Field(ge=0, le=100, description="Plans keep this much beyond each threat's radius, for "
@@ -171,7 +177,7 @@ class AgentSpec(_Strict):
         Positive, Field(le=50, description="How often each agent publishes its state [Hz].")
     ] = 5.0
     min_fleet: Annotated[
-        int | None,
+        Count | None,
         Field(ge=1, description="UAVs needed to launch after launch_wait_s; default the "
               "whole fleet."),
     ] = None
@@ -236,10 +242,12 @@ class MissionSpec(_Strict):
     allocation: AllocationSpec = AllocationSpec()
     planner: PlannerSpec = PlannerSpec()
     agent: AgentSpec = AgentSpec()
-    fleet: list[FleetUavSpec] = Field(
-        default_factory=list,
-        description="The UAVs for plan and sim; a real UAV takes its start from GPS.",
-    )
+    fleet: Annotated[
+        list[FleetUavSpec],
+        Field(min_length=1, description="The UAVs, at least one: the agents wait for all of "
+              "them before take-off; plan and sim start them here, a real UAV takes its start "
+              "from GPS."),
+    ]
 
 
 def json_schema() -> dict[str, Any]:

@@ -1,4 +1,4 @@
-# expect: start_area
+# expect: start_area: circle at [520, 0] r 60 m overlaps threat 'radar' (centre [700, 0], r 200 m) by 80.0 m; move it away, or shrink start_area.radius_m or threats[0].radius_m
 # why: start area overlaps the threat
 mission: bad-case
 origin: {lat: 47.397742, lon: 8.545594, alt: 488.0}

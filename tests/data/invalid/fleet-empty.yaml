@@ -1,0 +1,34 @@
+# expect: fleet: [] must list at least one UAV
+# why: a mission without UAVs used to pass validate as 'ok ... 0 UAVs'
+mission: bad-case
+origin: {lat: 47.397742, lon: 8.545594, alt: 488.0}
+cruise: {altitude_m: 30.0, speed_m_s: 10.0}
+safe_distance_m: 20.0
+threats:
+- name: radar
+  center: [700.0, 0.0]
+  radius_m: 200.0
+channels:
+- name: top
+  gate:
+  - [700.0, 200.0]
+  - [700.0, 500.0]
+- name: bottom
+  gate:
+  - [700.0, -200.0]
+  - [700.0, -500.0]
+start_area:
+  center: [0.0, 0.0]
+  radius_m: 60.0
+target_area:
+  center: [1400.0, 0.0]
+  radius_m: 60.0
+geofence:
+  polygon:
+  - [-150.0, -600.0]
+  - [1550.0, -600.0]
+  - [1550.0, 600.0]
+  - [-150.0, 600.0]
+  max_altitude_m: 120.0
+fleet: []
+

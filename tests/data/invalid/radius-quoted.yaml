@@ -1,0 +1,41 @@
+# expect: threats[0].radius_m: '150' must be a valid number, not a string; write it without quotes
+# why: a quoted number is a string in YAML; it used to be converted silently
+mission: bad-case
+origin: {lat: 47.397742, lon: 8.545594, alt: 488.0}
+cruise: {altitude_m: 30.0, speed_m_s: 10.0}
+safe_distance_m: 20.0
+threats:
+- name: radar
+  center: [700.0, 0.0]
+  radius_m: "150"
+channels:
+- name: top
+  gate:
+  - [700.0, 200.0]
+  - [700.0, 500.0]
+- name: bottom
+  gate:
+  - [700.0, -200.0]
+  - [700.0, -500.0]
+start_area:
+  center: [0.0, 0.0]
+  radius_m: 60.0
+target_area:
+  center: [1400.0, 0.0]
+  radius_m: 60.0
+geofence:
+  polygon:
+  - [-150.0, -600.0]
+  - [1550.0, -600.0]
+  - [1550.0, 600.0]
+  - [-150.0, 600.0]
+  max_altitude_m: 120.0
+fleet:
+- id: uav1
+  start: [0.0, 45.0]
+- id: uav2
+  start: [0.0, 15.0]
+- id: uav3
+  start: [0.0, -15.0]
+- id: uav4
+  start: [0.0, -45.0]
