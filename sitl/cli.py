@@ -70,7 +70,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--track", help="append t_s,uav,lat,lon,alt_m rows to this CSV file")
     p.add_argument("--uav", default="", help="uav column of the track (default uav<sysid>)")
     p.add_argument("--control-port", type=int,
-                   help="UDP port on 127.0.0.1 for text fault commands (see Vehicle.control)")
+                   metavar="PORT",
+                   help="UDP port on 127.0.0.1 for text fault commands, one per datagram, "
+                        "answered 'ok' or an error: silence SECONDS | reject-upload [CODE] | "
+                        "timeout-upload | gps lost|ok | battery PCT | status")
     p.add_argument("--battery", type=float, default=100.0, help="initial battery charge [%%]")
     p.add_argument("--silence", type=_schedule, action="append", default=[],
                    metavar="AT_S:DURATION_S", help="silence the link at wall time AT_S")

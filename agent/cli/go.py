@@ -15,11 +15,13 @@ __all__ = ["add_arguments", "run"]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("mission", type=Path, help="mission YAML (its name is the Zenoh namespace)")
-    p.add_argument("--zenoh", type=Path, default=None, help="Zenoh JSON5 config file")
+    p.add_argument("mission", type=Path, metavar="MISSION.yaml",
+                   help="the swarm's mission (its name is the Zenoh namespace)")
+    p.add_argument("--zenoh", type=Path, default=None, metavar="CONF.json5",
+                   help="Zenoh JSON5 config file")
     p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                    help="agent or router endpoint to connect to (repeatable)")
-    p.add_argument("--repeat-s", type=float, default=2.0,
+    p.add_argument("--repeat-s", type=float, default=2.0, metavar="S",
                    help="keep repeating the go this long, so late joiners hear it [s]")
 
 

@@ -1,4 +1,7 @@
-"""The ``swarmplan`` command line: one sub-command per operator task (see CONTRACTS.md).
+"""The ``swarmplan`` command line: one sub-command per operator task.
+
+The commands, their options and outputs are the project's outward interface (CONTRACTS.md in
+the repository; the README for users).
 
 Each sub-command lives in its own module and is imported only when used, so that
 ``swarmplan --help`` stays fast and the onboard agent does not load plotting code.
@@ -12,7 +15,12 @@ import importlib
 import sys
 from collections.abc import Callable, Sequence
 
-__all__ = ["main"]
+__all__ = ["build_parser", "main"]
+
+DESCRIPTION = ("swarmplan: the onboard mission agent of a cooperative UAV swarm, and the "
+               "operator's tools to check, plan and simulate its missions.")
+EPILOG = ("Every command has its own --help. Exit codes: 0 success, 2 bad input (nothing "
+          "flown, nothing uploaded), 1 anything else.")
 
 EXIT_OK = 0
 EXIT_FAILURE = 1
@@ -46,7 +54,7 @@ def _not_implemented(name: str) -> Callable[[argparse.Namespace], int]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="swarmplan", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="swarmplan", description=DESCRIPTION, epilog=EPILOG)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, (module_name, help_text) in COMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)

@@ -21,26 +21,34 @@ __all__ = ["add_arguments", "run"]
 
 log = logging.getLogger("agent.cli.main")
 
+LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR", "CRITICAL")
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--mission", required=True, type=Path, help="mission YAML")
+    p.add_argument("--mission", required=True, type=Path, metavar="MISSION.yaml",
+                   help="the mission, the same file on every UAV")
     p.add_argument("--id", required=True, dest="uav_id", help="this UAV's id (e.g. uav1)")
-    p.add_argument("--vehicle", required=True,
+    p.add_argument("--vehicle", required=True, metavar="URL",
                    help="MAVSDK connection URL of the autopilot, e.g. udpin://0.0.0.0:14540 "
                         "or serial:///dev/ttyACM0:921600")
-    p.add_argument("--zenoh", type=Path, default=None, help="Zenoh JSON5 config file")
+    p.add_argument("--zenoh", type=Path, default=None, metavar="CONF.json5",
+                   help="Zenoh JSON5 config file")
     p.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
                    help="Zenoh endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)")
     p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                    help="Zenoh peer or router to connect to (repeatable)")
     p.add_argument("--multicast", action="store_true", help="enable Zenoh multicast scouting")
-    p.add_argument("--events", type=Path, default=None, help="append events as JSON lines here")
+    p.add_argument("--events", type=Path, default=None, metavar="F.jsonl",
+                   help="append events as JSON lines here")
     p.add_argument("--clock-epoch", type=float, default=0.0, metavar="UNIX_S",
                    help="t = 0 of the mission clock (sim shares it with the vehicles)")
-    p.add_argument("--speedup", type=float, default=1.0,
+    p.add_argument("--speedup", type=float, default=1.0, metavar="K",
                    help="mission seconds per wall second (sim only)")
     p.add_argument("--clock-skew-s", type=float, default=0.0, help=argparse.SUPPRESS)
-    p.add_argument("--log-level", default="INFO")
+    p.add_argument("--log-level", default="INFO", type=str.upper, choices=LOG_LEVELS,
+                   metavar="LEVEL",
+                   help=f"log to stderr from this level on: {', '.join(LOG_LEVELS)} "
+                        "(any case; default INFO)")
 
 
 async def _main(args: argparse.Namespace) -> int:
@@ -77,7 +85,7 @@ async def _main(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    logging.basicConfig(level=args.log_level.upper(), stream=sys.stderr,
+    logging.basicConfig(level=args.log_level, stream=sys.stderr,
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     try:
         with contextlib.suppress(KeyboardInterrupt):

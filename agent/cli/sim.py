@@ -22,11 +22,13 @@ EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of CONTRACTS.md, plus --logs and --start-timeout-s."""
-    parser.add_argument("mission", type=Path, help="mission YAML with a fleet")
+    parser.add_argument("mission", type=Path, metavar="MISSION.yaml",
+                        help="the mission; its fleet is the simulated swarm")
     parser.add_argument(
         "--speedup",
         type=float,
         default=1.0,
+        metavar="K",
         help="simulated clocks run K times faster than wall time (default 1)",
     )
     parser.add_argument(
