@@ -38,7 +38,11 @@ def test_png_is_written_and_not_blank(tmp_path: Path) -> None:
     ] + [{"t_s": 30.0, "kind": "mission_accepted", "observer": "uav1", "uav": "uav1"}] * 2
     faults = [{"t_s": 20.0, "kind": "kill-agent", "uav": "uav2"}]
     out = tmp_path / "sim.png"
-    draw_sim(out, mission, events, tracks, faults, ("uav1", "uav2", 240.0, 10.0))
+    report = {"events": events, "faults": faults,
+              "summary": {"min_separation_in_flight_uavs": ["uav1", "uav2"],
+                          "min_separation_in_flight_m": 240.0,
+                          "min_separation_in_flight_t_s": 10.0}}
+    draw_sim(out, mission, report, tracks)
     assert out.stat().st_size > 10_000
     import matplotlib.image as mpimg
 

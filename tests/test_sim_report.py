@@ -309,3 +309,96 @@ def test_worst_latency_per_fault_waits_for_every_survivor() -> None:
         tracks={}, threats=(), fates={}, ended="duration", wall_s=1.0,
     )  # fmt: skip
     assert rep["summary"]["replan_worst_wall_s"][0]["all_accepted_wall_s"] is None
+
+
+def _parked_then(uav: str, ys: tuple[float, ...]) -> UavTrack:
+    """Parked at (0, ys[0]) for 10 s, then east at 10 m/s through (250 k, ys[k]) to (1000,
+    ys[-1]), parked there for 10 s."""
+    t = np.arange(0.0, 120.0, 0.5)
+    x = np.clip(10.0 * (t - 10.0), 0.0, 1000.0)
+    y = np.interp(x, [0.0, 250.0, 500.0, 750.0, 1000.0], ys)
+    return UavTrack(uav, t, np.column_stack([x, y, np.full_like(t, 30.0)]))
+
+
+def test_the_closest_approach_in_flight_leaves_out_the_formation() -> None:
+    # parked 25 m apart, they draw apart to 80 m, pass 40 m apart at x = 500, park 60 m apart
+    tracks = {"uav1": _parked_then("uav1", (12.5, 40.0, 20.0, 40.0, 30.0)),
+              "uav2": _parked_then("uav2", (-12.5, -40.0, -20.0, -40.0, -30.0))}
+    whole = separation(tracks)
+    flying = separation(tracks, flying=True)
+    assert whole.closest is not None and whole.closest.distance_m == pytest.approx(25.0)
+    assert whole.closest.t_s < 11.0  # the parked formation
+    assert flying.closest is not None and flying.closest.distance_m == pytest.approx(40.0)
+    assert flying.closest.t_s == pytest.approx(60.0)  # x = 500 m
+    rep = build_report(
+        mission="m", safe_distance_m=20.0, speedup=1.0, events=[], faults=(), tracks=tracks,
+        threats=(), fates={}, ended="all_reached", wall_s=1.0,
+    )  # fmt: skip
+    s = rep["summary"]
+    assert s["min_separation_m"] == pytest.approx(25.0)
+    assert s["min_separation_in_flight_m"] == pytest.approx(40.0)
+    assert s["min_separation_in_flight_uavs"] == ["uav1", "uav2"]
+    assert rep["uavs"]["uav1"]["min_separation_in_flight_m"] == pytest.approx(40.0)
+
+
+def test_a_uav_passing_a_parked_one_is_an_approach_in_flight() -> None:
+    t = np.arange(0.0, 60.0, 0.5)
+    parked = UavTrack("uav2", t, np.column_stack([np.full_like(t, 300.0), np.full_like(t, 30.0),
+                                                  np.full_like(t, 30.0)]))
+    passing = line_track("uav1", t, (0.0, 0.0, 30.0), (10.0, 0.0, 0.0))  # x = 300 at t = 30
+    got = separation({"uav1": passing, "uav2": parked}, flying=True).closest
+    assert got is not None
+    assert got.distance_m == pytest.approx(30.0) and got.t_s == pytest.approx(30.0)
+    # two UAVs drawing apart from their formation have no approach in flight
+    apart = line_track("uav2", t, (0.0, 30.0, 30.0), (10.0, 3.0, 0.0))
+    assert separation({"uav1": passing, "uav2": apart}, flying=True).closest is None
+
+
+def test_missions_uploaded_counts_the_take_off_as_the_agent_does() -> None:
+    def accepted(t_s: float, uav: str, n: int | None) -> dict[str, Any]:
+        extra = {} if n is None else {"missions_uploaded": n}
+        return ev(t_s, "mission_accepted", uav, uav=uav, epoch=1, **extra)
+
+    events = [
+        ev(1.0, "go", "uav1", joining=False), ev(5.0, "airborne", "uav1"),
+        accepted(6.0, "uav1", 2), accepted(30.0, "uav1", 3),   # the agent's count: take-off + 2
+        ev(1.0, "go", "uav2", joining=False), ev(5.0, "airborne", "uav2"),
+        accepted(6.0, "uav2", None),                           # an older agent: inferred
+        ev(20.0, "go", "uav5", joining=True), ev(26.0, "airborne", "uav5"),
+        accepted(21.0, "uav5", None),                          # a joiner has no take-off mission
+        ev(1.0, "go", "uav3", joining=False), ev(5.0, "airborne", "uav3"),  # took off, then died
+    ]  # fmt: skip
+    rep = build_report(
+        mission="m", safe_distance_m=20.0, speedup=1.0, events=events, faults=(), tracks={},
+        threats=(), fates={u: UavFate("running", "running") for u in ("uav1", "uav2", "uav3",
+                                                                       "uav5")},
+        ended="duration", wall_s=1.0,
+    )  # fmt: skip
+    got = {u: e["missions_uploaded"] for u, e in rep["uavs"].items()}
+    assert got == {"uav1": 3, "uav2": 2, "uav3": 1, "uav5": 1}
+    last = [e for e in events if e["kind"] == "mission_accepted" and e["observer"] == "uav1"][-1]
+    assert got["uav1"] == last["missions_uploaded"]
+
+
+def test_plans_are_counted_by_cause_and_faults_keep_both_clocks() -> None:
+    events = [
+        ev(1.0, "plan", "uav1", uav="uav1", epoch=1, cause="first"),
+        ev(9.0, "plan", "uav1", uav="uav1", epoch=1, cause="deviation"),
+        ev(12.0, "plan", "uav1", uav="uav1", epoch=1, cause="deviation"),
+        ev(1.0, "plan", "uav2", uav="uav2", epoch=1, cause="first"),
+        ev(1.5, "plan", "uav2", uav="uav2", epoch=1, cause="conflict", because_of="uav1"),
+        ev(1.6, "plan", "uav2", uav="uav1", epoch=1, cause="first"),  # uav1's, as uav2 saw it
+        ev(2.0, "plan", "uav3", uav="uav3", epoch=1),                 # an older agent: no cause
+    ]
+    fault = FaultRecord("kill-agent", "uav3", 42.0, ("uav1", "uav2"), after_go_wall_s=6.0)
+    rep = build_report(
+        mission="m", safe_distance_m=20.0, speedup=10.0, events=events, faults=(fault,),
+        tracks={}, threats=(), fates={u: UavFate("running", "running") for u in ("uav1", "uav2")},
+        ended="duration", wall_s=1.0,
+    )  # fmt: skip
+    s = rep["summary"]
+    assert s["plans_by_cause"] == {"first": 2, "deviation": 2, "conflict": 1, "unknown": 1}
+    assert rep["uavs"]["uav1"]["plans_by_cause"] == {"deviation": 2, "first": 1}
+    assert rep["uavs"]["uav2"]["plans_by_cause"] == {"conflict": 1, "first": 1}
+    assert rep["faults"] == [{"t_s": 42.0, "kind": "kill-agent", "uav": "uav3",
+                              "after_go_wall_s": 6.0}]

@@ -377,7 +377,9 @@ class _Run:
             self._fire(sup, self.pending.pop(0))
 
     def _fire(self, sup: Supervisor, f: Fault) -> None:
-        t_s = self.sim_t()
+        assert self.go_wall is not None
+        wall = time.time()
+        t_s = self.sim_t(wall)
         if f.kind == "join":
             assert f.start is not None
             u = self._new_uav(f.uav, f.start, joined=True)
@@ -414,8 +416,10 @@ class _Run:
                 if p.agent_live() and (p.uav != f.uav or f.kind in ("join", "thaw"))
             )
         )
-        self.fault_records.append(FaultRecord(f.kind, f.uav, t_s, survivors))
-        log.info("fault %s %s at t=%.2f s", f.kind, f.uav, t_s)
+        self.fault_records.append(
+            FaultRecord(f.kind, f.uav, t_s, survivors, after_go_wall_s=wall - self.go_wall)
+        )
+        log.info("fault %s %s at sim t=%.2f s", f.kind, f.uav, t_s)
 
     def _control(self, u: _Uav, command: str) -> None:
         """Send a fault command to ``u``'s vehicle; an unanswered one is a problem of the run."""
@@ -536,14 +540,7 @@ class _Run:
         if self.opts.png is not None:
             from agent.sim.plot import draw_sim
 
-            s = report["summary"]
-            closest = None
-            if s["min_separation_uavs"] is not None:
-                a, b = s["min_separation_uavs"]
-                closest = (a, b, float(s["min_separation_m"]), float(s["min_separation_t_s"]))
-            draw_sim(
-                self.opts.png, self.mission, report["events"], tracks, report["faults"], closest
-            )
+            draw_sim(self.opts.png, self.mission, report, tracks)
         return report
 
 

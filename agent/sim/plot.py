@@ -4,7 +4,8 @@ Drawn with matplotlib's Agg backend, imported only when a picture is asked for, 
 onboard agent and a plain ``sim`` never load it. Planned paths come from the agents' own
 ``plan`` events (older plans faint, the last one dashed); the flown track is solid; a cross marks
 where a fault hit (for a join: where the UAV appeared), a triangle where a UAV's vehicle
-accepted a new mission after its first, and a line the closest flown approach.
+accepted a new mission after its first, and a line the closest flown approach in flight (the
+report's ``min_separation_in_flight_*``: not the parked formation at the starts).
 """
 
 from __future__ import annotations
@@ -34,16 +35,19 @@ def _position_at(track: UavTrack, t_s: float) -> tuple[float, float] | None:
 def draw_sim(
     path: str | Path,
     mission: MissionView,
-    events: Sequence[Event],
+    report: Mapping[str, Any],
     tracks: Mapping[str, UavTrack],
-    faults: Sequence[Mapping[str, Any]],
-    closest: tuple[str, str, float, float] | None = None,
 ) -> None:
-    """Write the PNG to ``path`` (metres on both axes, equal aspect, legend).
-
-    Args:
-        closest: (uav_a, uav_b, distance_m, t_s) of the closest flown approach, marked.
-    """
+    """Write the picture of a run (its ``--report`` document) to ``path`` as a PNG (metres on
+    both axes, equal aspect, legend)."""
+    events: Sequence[Event] = report["events"]
+    faults: Sequence[Mapping[str, Any]] = report["faults"]
+    s = report["summary"]
+    closest = None
+    if s.get("min_separation_in_flight_uavs") is not None:
+        a, b = s["min_separation_in_flight_uavs"]
+        closest = (a, b, float(s["min_separation_in_flight_m"]),
+                   float(s["min_separation_in_flight_t_s"]))
     import matplotlib
 
     matplotlib.use("Agg")
@@ -130,7 +134,7 @@ def draw_sim(
                     lw=1.2,
                     marker="D",
                     ms=3,
-                    label=f"closest flown {d_m:.1f} m ({a}-{b}, t = {t_s:.1f} s)",
+                    label=f"closest flown in flight {d_m:.1f} m ({a}-{b}, t = {t_s:.1f} s)",
                 )
         ax.plot([], [], "^", color="0.5", mec="k", label="replan accepted")
         ax.plot([], [], "x", color="k", label="fault")

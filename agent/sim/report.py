@@ -4,6 +4,12 @@ ground truth (:mod:`agent.sim.track`).
 Replan latency is split per survivor along the protocol's steps, all on the sim clock:
 fault -> member_lost (or member_joined) seen -> epoch announced -> allocation computed ->
 own plan -> mission accepted by the vehicle.
+
+Every own ``plan`` event carries the agent's ``cause``: ``first`` (a UAV's first plan in an
+epoch: the start, and the replans after a loss or a join), ``conflict`` (a higher-priority
+member's commit crossed it), ``deviation`` (the vehicle was off its plan's path or clock), and
+the rarer ones of :data:`PLAN_CAUSES`. The report counts them per UAV and in all
+(``plans_by_cause``), so that a fault-free run's replans are explained too.
 """
 
 from __future__ import annotations
@@ -24,6 +30,7 @@ from agent.sim.track import (
 )
 
 __all__ = [
+    "PLAN_CAUSES",
     "TARGET_TOLERANCE_M",
     "Event",
     "FaultRecord",
@@ -32,7 +39,9 @@ __all__ = [
     "build_report",
     "digests_by_epoch",
     "last_own_plan",
+    "missions_uploaded",
     "parse_event",
+    "plan_causes",
     "read_events",
     "replan_latencies",
     "uav_finished",
@@ -43,6 +52,22 @@ TARGET_TOLERANCE_M = 5.0
 
 Event = Mapping[str, Any]
 """One agent event as read from its JSON-lines file (see API.md)."""
+
+PLAN_CAUSES: Mapping[str, str] = {
+    "first": "a UAV's first plan in an epoch (the start; after a loss or a join, its replan)",
+    "conflict": "a higher-priority UAV's new plan crossed it",
+    "deviation": "the vehicle was off its plan's path or clock: planned again from where it was",
+    "link_back": "the vehicle link came back",
+    "refused": "the safety gate refused the upload",
+    "upload_failed": "the vehicle did not accept the upload",
+    "discarded": "a newer plan of a higher UAV crossed it before it was committed",
+    "margin": "a peer's plan ate into its margin while it was planned",
+    "late": "released from the departure hold behind schedule",
+    "peer_off_plan": "a lower-priority UAV hovers across it",
+    "non_member": "a UAV of another epoch committed across it",
+    "untrusted": "its own telemetry was stale: tried again",
+}
+"""Why an agent planned (the ``cause`` of its ``plan`` events), in words for the summary."""
 
 
 @dataclass(frozen=True)
@@ -55,6 +80,8 @@ class FaultRecord:
     """When it was injected, on the sim clock [s]."""
     survivors: tuple[str, ...]
     """UAVs whose agents were running (not frozen) right after it, who must replan."""
+    after_go_wall_s: float | None = None
+    """When it was injected, in wall-clock seconds after the go (the clock of ``ID@T``) [s]."""
 
 
 @dataclass(frozen=True)
@@ -103,6 +130,37 @@ def last_own_plan(events: Sequence[Event], uav: str) -> Event | None:
     """The latest ``plan`` event an agent made for its own UAV (its current mission)."""
     plans = [e for e in events if e.get("kind") == "plan" and _own(e, uav)]
     return max(plans, key=lambda e: float(e["t_s"])) if plans else None
+
+
+def plan_causes(events: Iterable[Event], uav: str | None = None) -> dict[str, int]:
+    """How many own plans each cause led to (one UAV's, or every UAV's when ``uav`` is None);
+    a plan event without a cause (an older agent) counts as ``unknown``."""
+    out: dict[str, int] = {}
+    for e in events:
+        if e.get("kind") == "plan" and _own(e, str(e.get("observer"))) and (
+                uav is None or e.get("observer") == uav):
+            cause = str(e.get("cause") or "unknown")
+            out[cause] = out.get(cause, 0) + 1
+    return dict(sorted(out.items(), key=lambda kv: (-kv[1], kv[0])))
+
+
+def missions_uploaded(events: Sequence[Event], uav: str) -> int:
+    """Missions ``uav``'s vehicle accepted, its take-off mission included, as its agent counts
+    them (``missions_uploaded`` of its last ``mission_accepted`` event).
+
+    Without that count (an agent that took off and uploaded nothing more, or an older one): its
+    ``mission_accepted`` events, plus the take-off when the agent went without joining a flying
+    swarm and got airborne (a joiner climbs on its first plan, with no take-off mission).
+    """
+    accepted = [e for e in events if e.get("kind") == "mission_accepted" and _own(e, uav)]
+    counted = [int(e["missions_uploaded"]) for e in accepted
+               if isinstance(e.get("missions_uploaded"), int)]
+    if counted:
+        return max(counted)
+    took_off = any(e.get("kind") == "go" and e.get("observer") == uav and not e.get("joining")
+                   for e in events) and any(
+        e.get("kind") == "airborne" and e.get("observer") == uav for e in events)
+    return len(accepted) + int(took_off)
 
 
 def digests_by_epoch(events: Sequence[Event]) -> dict[int, dict[str, str]]:
@@ -280,23 +338,24 @@ def build_report(
     """
     ordered = sorted(events, key=lambda e: (float(e["t_s"]), str(e.get("observer", ""))))
     sep = separation(tracks)
+    flying = separation(tracks, flying=True)
     hits = threat_hits(tracks, threats)
     digests = digests_by_epoch(ordered)
     problems: list[str] = []
     uavs: dict[str, dict[str, Any]] = {}
     for uav in sorted(set(fates) | set(tracks)):
         fate = fates.get(uav, UavFate(agent="running", vehicle="running"))
-        uavs[uav] = _uav_entry(uav, ordered, tracks.get(uav), fate, sep, hits)
+        uavs[uav] = _uav_entry(uav, ordered, tracks.get(uav), fate, sep, flying, hits)
         if fate.agent == "running" and not uavs[uav]["reached_target"]:
             problems.append(f"{uav} did not reach its target")
     if sep.closest is not None and sep.closest.distance_m < safe_distance_m:
         c = sep.closest
         problems.append(
-            f"{c.uavs[0]} and {c.uavs[1]} came {c.distance_m:.1f} m close at t={c.t_s:.1f} s "
+            f"{c.uavs[0]} and {c.uavs[1]} came {c.distance_m:.1f} m close at sim t={c.t_s:.1f} s "
             f"(d_s {safe_distance_m:g} m)"
         )
     for uav, hit in hits.items():
-        problems.append(f"{uav} entered threat {hit.threat} at t={hit.first_t_s:.1f} s")
+        problems.append(f"{uav} entered threat {hit.threat} at sim t={hit.first_t_s:.1f} s")
     split = {e: obs for e, obs in digests.items() if len(set(obs.values())) > 1}
     problems.extend(f"epoch {e}: agents disagree on the allocation digest" for e in sorted(split))
     problems.extend(unexpected_exits)
@@ -311,6 +370,9 @@ def build_report(
         "min_separation_m": _r(sep.closest.distance_m) if sep.closest else None,
         "min_separation_t_s": _r(sep.closest.t_s) if sep.closest else None,
         "min_separation_uavs": list(sep.closest.uavs) if sep.closest else None,
+        "min_separation_in_flight_m": _r(flying.closest.distance_m) if flying.closest else None,
+        "min_separation_in_flight_t_s": _r(flying.closest.t_s) if flying.closest else None,
+        "min_separation_in_flight_uavs": list(flying.closest.uavs) if flying.closest else None,
         "separation_ok": sep.closest is None or sep.closest.distance_m >= safe_distance_m,
         "threat_samples": sum(h.samples for h in hits.values()),
         "threat_ok": not hits,
@@ -318,6 +380,7 @@ def build_report(
         "digests_agree": not split,
         "replans": replans,
         "replan_worst_wall_s": _worst_per_fault(replans),
+        "plans_by_cause": plan_causes(ordered),
         "unexpected_exits": list(unexpected_exits),
     }
     return {
@@ -325,7 +388,11 @@ def build_report(
         "speedup": speedup,
         "uavs": uavs,
         "events": [_json_safe(dict(e)) for e in ordered],
-        "faults": [{"t_s": round(f.t_s, 4), "kind": f.kind, "uav": f.uav} for f in faults],
+        "faults": [
+            {"t_s": round(f.t_s, 4), "kind": f.kind, "uav": f.uav,
+             "after_go_wall_s": None if f.after_go_wall_s is None else round(f.after_go_wall_s, 3)}
+            for f in faults
+        ],
         "summary": summary,
     }
 
@@ -369,6 +436,7 @@ def _uav_entry(
     track: UavTrack | None,
     fate: UavFate,
     sep: Separation,
+    flying: Separation,
     hits: Mapping[str, ThreatHit],
 ) -> dict[str, Any]:
     plan = last_own_plan(events, uav)
@@ -389,11 +457,11 @@ def _uav_entry(
     alloc = [e for e in events if e.get("kind") == "allocation" and e.get("observer") == uav]
     return {
         "reached_target": reached,
-        "missions_uploaded": sum(
-            1 for e in events if e.get("kind") == "mission_accepted" and _own(e, uav)
-        ),
+        "missions_uploaded": missions_uploaded(events, uav),
+        "plans_by_cause": plan_causes(events, uav),
         "final_epoch": epochs[-1] if epochs else None,
         "min_separation_m": _r(sep.per_uav_m.get(uav, math.inf)),
+        "min_separation_in_flight_m": _r(flying.per_uav_m.get(uav, math.inf)),
         "entered_threat": uav in hits,
         "target_reached_event": said,
         "channel": (plan or (alloc[-1] if alloc else {})).get("channel"),

@@ -6,6 +6,14 @@ interpolations of two tracks over the time both exist, exactly: on every interva
 union of their sample times the relative position is linear, so its closest approach has a closed
 form. A UAV "enters a threat" when any sample lies horizontally inside a threat circle (threats
 are vertical cylinders, as in planning).
+
+Separation is reported twice: the minimum over the whole run, and the closest approach in
+flight. A UAV is in flight from when it is first more than :data:`EN_ROUTE_M` horizontally from
+where its track begins until it is last that far from where its track ends; a pair is in flight
+while at least one of the two is. Its closest approach in flight is the smallest local minimum
+of their distance inside that time (:func:`pair_closest_approach`): the fleet's formation on the
+ground, over the starts and at the target slots is left out, and so is the moment it breaks up,
+and what remains is where two UAVs came towards each other and passed.
 """
 
 from __future__ import annotations
@@ -23,6 +31,7 @@ from numpy.typing import NDArray
 from planners.scene import Point2
 
 __all__ = [
+    "EN_ROUTE_M",
     "TRACK_HEADER",
     "Pair",
     "Separation",
@@ -30,7 +39,9 @@ __all__ = [
     "ThreatHit",
     "TrackRow",
     "UavTrack",
+    "in_flight",
     "merge_tracks",
+    "pair_closest_approach",
     "pair_min_distance",
     "read_track_rows",
     "separation",
@@ -40,6 +51,10 @@ __all__ = [
 ]
 
 TRACK_HEADER = ("t_s", "uav", "lat", "lon", "alt_m")
+
+EN_ROUTE_M = 5.0
+"""A UAV is in flight while it is farther than this horizontally from both ends of its track [m]
+(the target tolerance of :mod:`agent.sim.report`)."""
 
 
 @dataclass(frozen=True, order=True)
@@ -169,18 +184,48 @@ def _make_track(uav: str, t_s: NDArray[np.float64], enu: NDArray[np.float64]) ->
 # --------------------------------------------------------------------------- ground truth
 
 
-def pair_min_distance(a: UavTrack, b: UavTrack) -> tuple[float, float] | None:
-    """Exact minimum 3-D distance between two linearly interpolated tracks while both exist.
+def in_flight(track: UavTrack) -> tuple[float, float] | None:
+    """When ``track`` is in flight (see the module docstring): (from, to) [s], or None when it
+    never left the ends of its track."""
+    if not len(track.t_s):
+        return None
+    xy = track.enu[:, :2]
+    away = (np.linalg.norm(xy - xy[0], axis=1) > EN_ROUTE_M) & (
+        np.linalg.norm(xy - xy[-1], axis=1) > EN_ROUTE_M)
+    if not away.any():
+        return None
+    k = np.flatnonzero(away)
+    # from the last sample at the start to the first one at the end: the interpolated track
+    # leaves and reaches the EN_ROUTE_M circles between those samples
+    first, last = max(int(k[0]) - 1, 0), min(int(k[-1]) + 1, len(track.t_s) - 1)
+    return float(track.t_s[first]), float(track.t_s[last])
 
-    Returns:
-        (distance [m], time [s]) or None when the tracks do not overlap in time.
-    """
-    lo, hi = max(a.t_s[0], b.t_s[0]), min(a.t_s[-1], b.t_s[-1])
+
+def _relative(a: UavTrack, b: UavTrack, t_from_s: float, t_to_s: float
+              ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    """Times (every sample of either track while both exist, within the bounds) and the
+    relative position ``a - b`` at each [s, m]; None when they do not overlap in that time."""
+    lo = max(a.t_s[0], b.t_s[0], t_from_s)
+    hi = min(a.t_s[-1], b.t_s[-1], t_to_s)
     if lo > hi:
         return None
     ts = np.union1d(a.t_s, b.t_s)
     ts = np.unique(np.concatenate(([lo, hi], ts[(ts >= lo) & (ts <= hi)])))
-    rel = _interp(a, ts) - _interp(b, ts)
+    return ts, _interp(a, ts) - _interp(b, ts)
+
+
+def pair_min_distance(a: UavTrack, b: UavTrack, t_from_s: float = -math.inf,
+                      t_to_s: float = math.inf) -> tuple[float, float] | None:
+    """Exact minimum 3-D distance between two linearly interpolated tracks while both exist
+    (and within ``t_from_s`` .. ``t_to_s``).
+
+    Returns:
+        (distance [m], time [s]) or None when the tracks do not overlap in that time.
+    """
+    got = _relative(a, b, t_from_s, t_to_s)
+    if got is None:
+        return None
+    ts, rel = got
     if len(ts) == 1:
         return float(np.linalg.norm(rel[0])), float(ts[0])
     r0, dv = rel[:-1], np.diff(rel, axis=0)
@@ -193,18 +238,74 @@ def pair_min_distance(a: UavTrack, b: UavTrack) -> tuple[float, float] | None:
     return float(d[k]), float(ts[k] + tau[k] * (ts[k + 1] - ts[k]))
 
 
+def pair_closest_approach(a: UavTrack, b: UavTrack, t_from_s: float = -math.inf,
+                          t_to_s: float = math.inf) -> tuple[float, float] | None:
+    """The closest approach of two tracks strictly inside ``t_from_s`` .. ``t_to_s``: the
+    smallest local minimum of their distance, where it stops shrinking and grows again.
+
+    A minimum at either bound is no approach (two UAVs drawing apart from their formation, or
+    closing in on their target slots); so is a distance that stays constant.
+
+    Returns:
+        (distance [m], time [s]) or None when the distance has no such minimum.
+    """
+    got = _relative(a, b, t_from_s, t_to_s)
+    if got is None or len(got[0]) < 2:
+        return None
+    ts, rel = got
+    r0, dv = rel[:-1], np.diff(rel, axis=0)
+    vv = np.einsum("ij,ij->i", dv, dv)
+    slope0 = np.einsum("ij,ij->i", r0, dv)  # d(|rel|^2)/2 at each segment's start, per unit
+    slope1 = np.einsum("ij,ij->i", rel[1:], dv)  # ... and at its end
+    found: list[tuple[float, float]] = []
+    inside = (slope0 < 0) & (slope1 > 0) & (vv > 0)  # a minimum within a segment
+    for k in np.flatnonzero(inside):
+        tau = -slope0[k] / vv[k]
+        found.append((float(np.linalg.norm(r0[k] + tau * dv[k])),
+                      float(ts[k] + tau * (ts[k + 1] - ts[k]))))
+    # a minimum at a sample between two segments: not growing into it, not shrinking out of
+    # it, and nearer than one of its neighbours (a constant distance is no approach)
+    d = np.linalg.norm(rel, axis=1)
+    knot = (slope1[:-1] <= 0) & (slope0[1:] >= 0) & ((d[:-2] > d[1:-1]) | (d[2:] > d[1:-1]))
+    for j in np.flatnonzero(knot) + 1:
+        found.append((float(np.linalg.norm(rel[j])), float(ts[j])))
+    return min(found) if found else None
+
+
 def _interp(track: UavTrack, ts: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.column_stack([np.interp(ts, track.t_s, track.enu[:, k]) for k in range(3)])
 
 
-def separation(tracks: Mapping[str, UavTrack]) -> Separation:
-    """Closest approach of every pair of UAVs, overall and per UAV."""
+def _flight_windows(a: UavTrack, b: UavTrack) -> list[tuple[float, float]]:
+    """When at least one of ``a`` and ``b`` is in flight: one or two intervals [s]."""
+    spans = sorted(w for w in (in_flight(a), in_flight(b)) if w is not None)
+    if len(spans) == 2 and spans[1][0] <= spans[0][1]:
+        return [(spans[0][0], max(spans[0][1], spans[1][1]))]
+    return spans
+
+
+def _pair_in_flight(a: UavTrack, b: UavTrack) -> tuple[float, float] | None:
+    found = [got for lo, hi in _flight_windows(a, b)
+             if (got := pair_closest_approach(a, b, lo, hi)) is not None]
+    return min(found) if found else None
+
+
+def separation(tracks: Mapping[str, UavTrack], flying: bool = False) -> Separation:
+    """Closest approach of every pair of UAVs, overall and per UAV.
+
+    Args:
+        flying: the closest approaches in flight (see the module docstring) instead of the
+            minimum distances over the whole run.
+    """
     ids = sorted(tracks)
     per: dict[str, float] = dict.fromkeys(ids, math.inf)
     best: Pair | None = None
     for i, ua in enumerate(ids):
         for ub in ids[i + 1 :]:
-            got = pair_min_distance(tracks[ua], tracks[ub])
+            if flying:
+                got = _pair_in_flight(tracks[ua], tracks[ub])
+            else:
+                got = pair_min_distance(tracks[ua], tracks[ub])
             if got is None:
                 continue
             d, t = got
