@@ -1,26 +1,35 @@
-"""The ``sim --png`` picture: planned paths, the flown ground truth over them, faults and replans.
+"""The ``sim --png`` picture: planned paths over the flown ground truth, faults and replans.
 
 Drawn with matplotlib's Agg backend, imported only when a picture is asked for, so that the
-onboard agent and a plain ``sim`` never load it. Planned paths come from the agents' own
-``plan`` events (older plans faint, the last one dashed); the flown track is solid; a cross marks
-where a fault hit (for a join: where the UAV appeared), a triangle where a UAV's vehicle
-accepted a new mission after its first, and a line the closest flown approach in flight (the
-report's ``min_separation_in_flight_*``: not the parked formation at the starts).
+onboard agent and a plain ``sim`` never load it, and in the conventions of
+:mod:`agent.export.style` that the ``plan`` picture shares: a colour per UAV, circles for
+starts and stars for targets (named beside them), grey gates, and a cross at both ends of the
+closest approach (here: the closest flown approach in flight, from the report's summary).
+
+Planned paths come from the agents' own ``plan`` events: the last one dashed, older ones
+dotted, both drawn over the flown track, a wide pale band. A triangle marks where a UAV's
+vehicle accepted a replan (a mission after its first); the legend counts them by the cause of
+their plan. A red square marks where a fault hit (for a join: where the UAV appeared).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from agent.export import style
 from agent.sim.mission import MissionView
-from agent.sim.report import Event
+from agent.sim.report import Event, last_own_plan
 from agent.sim.track import UavTrack
 
-__all__ = ["draw_sim"]
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+__all__ = ["draw_sim", "replan_causes", "sim_figure"]
 
 
 def _position_at(track: UavTrack, t_s: float) -> tuple[float, float] | None:
@@ -32,119 +41,144 @@ def _position_at(track: UavTrack, t_s: float) -> tuple[float, float] | None:
     )
 
 
+def _own(e: Event, kind: str, uav: str) -> bool:
+    return bool(e.get("kind") == kind and e.get("observer") == uav and e.get("uav", uav) == uav)
+
+
+def replan_causes(events: Sequence[Event], uav: str) -> list[tuple[Event, str]]:
+    """``uav``'s accepted replans (each ``mission_accepted`` after its first) with the cause of
+    the plan each carried (its ``plan`` event of the same epoch and revision)."""
+    cause = {
+        (e.get("epoch"), e.get("revision")): str(e.get("cause") or "unknown")
+        for e in events
+        if _own(e, "plan", uav)
+    }
+    accepted = sorted((e for e in events if _own(e, "mission_accepted", uav)),
+                      key=lambda e: float(e["t_s"]))
+    return [(e, cause.get((e.get("epoch"), e.get("revision")), "unknown")) for e in accepted[1:]]
+
+
+def _replans_label(counts: Mapping[str, int]) -> str:
+    if not counts:
+        return "replan accepted (none)"
+    words = {"first": "first of a new epoch"}
+    parts = [f"{n} {words.get(c, c)}" for c, n in sorted(counts.items(), key=lambda kv: -kv[1])]
+    return "replan accepted: " + ", ".join(parts)
+
+
+def _draw_uav(ax: Axes, u: str, c: Any, events: Sequence[Event], track: UavTrack | None,
+              counts: dict[str, int]
+              ) -> tuple[tuple[float, float] | None, tuple[float, float] | None]:
+    """One UAV's plans, track and replans; returns its start and target (or None)."""
+    plans = [e for e in events if _own(e, "plan", u) and isinstance(e.get("waypoints_enu"), list)]
+    last = last_own_plan(events, u)
+    channel = last.get("channel", "?") if last is not None else "?"
+    ax.plot([], [], color=c, lw=2.0, label=f"{u} ({channel})")
+    for k, p in enumerate(plans):
+        w = np.asarray(p["waypoints_enu"], dtype=float)
+        final = k == len(plans) - 1
+        ax.plot(w[:, 0], w[:, 1], ls="--" if final else ":", lw=1.2 if final else 0.8,
+                alpha=1.0 if final else 0.6, color=c, zorder=3 if final else 2.5)
+    start: tuple[float, float] | None = None
+    if track is not None and len(track.t_s):
+        ax.plot(track.enu[:, 0], track.enu[:, 1], lw=4.0, alpha=0.3, color=c, zorder=2,
+                solid_capstyle="round")
+        start = (float(track.enu[0, 0]), float(track.enu[0, 1]))
+        for e, cause in replan_causes(events, u):
+            at = _position_at(track, float(e["t_s"]))
+            if at is not None:
+                counts[cause] = counts.get(cause, 0) + 1
+                ax.plot(*at, style.REPLAN_MARKER, color=c, ms=7, mec="k", mew=0.5, zorder=5)
+    elif plans:
+        w0 = plans[0]["waypoints_enu"][0]
+        start = (float(w0[0]), float(w0[1]))
+    if start is not None:
+        ax.plot(*start, style.START_MARKER, color=c, ms=6, zorder=4)
+    raw = last.get("target_enu") if last is not None else None
+    target = (float(raw[0]), float(raw[1])) if isinstance(raw, list) and len(raw) >= 2 else None
+    if target is not None:
+        ax.plot(*target, style.TARGET_MARKER, color=c, ms=10, zorder=4)
+    return start, target
+
+
+def sim_figure(
+    mission: MissionView, report: Mapping[str, Any], tracks: Mapping[str, UavTrack]
+) -> Figure:
+    """The picture of a ``sim`` run from its ``--report`` document and the ground truth."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    events: Sequence[Event] = report["events"]
+    faults: Sequence[Mapping[str, Any]] = report["faults"]
+    summary: Mapping[str, Any] = report["summary"]
+    fig, ax = plt.subplots(figsize=(10, 6), dpi=120)
+    scene = mission.scene
+    uavs = sorted(set(tracks) | {str(e.get("uav")) for e in events if e.get("kind") == "plan"})
+    colour = style.uav_colours(uavs)
+    if scene is not None:
+        style.draw_geofence(ax, scene.geofence.polygon)
+        style.draw_gates(ax, scene.channels)
+    style.draw_threats(ax, mission.threats)
+    counts: dict[str, int] = {}
+    ends = {u: _draw_uav(ax, u, colour[u], events, tracks.get(u), counts) for u in uavs}
+    for f in faults:
+        tr = tracks.get(str(f["uav"]))
+        at = None
+        if tr is not None and len(tr.t_s):
+            # a joiner's track begins after the join: mark where it appeared
+            at = _position_at(tr, max(float(f["t_s"]), float(tr.t_s[0])))
+        if at is not None:
+            ax.plot(*at, zorder=6, **style.FAULT_STYLE)
+            ax.annotate(f"{f['kind']} {f['uav']}", at, xytext=(6, -10),
+                        textcoords="offset points", fontsize=7)
+    pair = summary.get("min_separation_in_flight_uavs")
+    if pair is not None:
+        a, b = pair
+        d_m, t_s = float(summary["min_separation_in_flight_m"]), float(
+            summary["min_separation_in_flight_t_s"])
+        pa = _position_at(tracks[a], t_s) if a in tracks else None
+        pb = _position_at(tracks[b], t_s) if b in tracks else None
+        if pa is not None and pb is not None:
+            style.mark_closest(ax, pa, pb, d_m, f"closest flown approach in flight {d_m:.1f} m "
+                                                f"({a}-{b}, sim t = {t_s:.1f} s)")
+    extra: list[tuple[str, Mapping[str, Any]]] = [
+        ("flown (ground truth)", {"lw": 4.0, "alpha": 0.3}),
+        ("last plan", {"ls": "--", "lw": 1.2}),
+    ]
+    if any(len([e for e in events if _own(e, "plan", u)]) > 1 for u in uavs):
+        extra.append(("earlier plans", {"ls": ":", "lw": 0.8}))
+    extra.append((_replans_label(counts), {"marker": style.REPLAN_MARKER, "mec": "k",
+                                           "ls": "none"}))
+    if faults:
+        extra.append(("fault", dict(style.FAULT_STYLE)))
+    style.legend_keys(ax, *extra)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("east [m]")
+    ax.set_ylabel("north [m]")
+    ax.set_title(f"{mission.name}: last plans (dashed) over the flown tracks")
+    ax.grid(True, lw=0.3)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False)
+    fig.tight_layout()
+    targets = [t for _, t in ends.values() if t is not None]
+    starts = [s for s, _ in ends.values() if s is not None]
+    travel = np.mean(targets, axis=0) - np.mean(starts, axis=0) if targets and starts else (1, 0)
+    style.name_ends(ax, ends, colour, (float(travel[0]), float(travel[1])))
+    return fig
+
+
 def draw_sim(
     path: str | Path,
     mission: MissionView,
     report: Mapping[str, Any],
     tracks: Mapping[str, UavTrack],
 ) -> None:
-    """Write the picture of a run (its ``--report`` document) to ``path`` as a PNG (metres on
-    both axes, equal aspect, legend)."""
-    events: Sequence[Event] = report["events"]
-    faults: Sequence[Mapping[str, Any]] = report["faults"]
-    s = report["summary"]
-    closest = None
-    if s.get("min_separation_in_flight_uavs") is not None:
-        a, b = s["min_separation_in_flight_uavs"]
-        closest = (a, b, float(s["min_separation_in_flight_m"]),
-                   float(s["min_separation_in_flight_t_s"]))
-    import matplotlib
-
-    matplotlib.use("Agg")
+    """Write the picture (:func:`sim_figure`) as a PNG to ``path``."""
     import matplotlib.pyplot as plt
-    from matplotlib.patches import Circle
 
-    fig, ax = plt.subplots(figsize=(10, 6), dpi=120)
+    fig = sim_figure(mission, report, tracks)
     try:
-        scene = mission.scene
-        if scene is not None:
-            poly = np.array((*scene.geofence.polygon, scene.geofence.polygon[0]))
-            ax.plot(poly[:, 0], poly[:, 1], color="0.6", lw=0.8, label="geofence")
-            for ch in scene.channels:
-                (ax_, ay), (bx, by) = ch.gate
-                ax.plot([ax_, bx], [ay, by], color="tab:green", lw=2, alpha=0.6)
-                ax.annotate(ch.name, ch.midpoint, fontsize=7, color="tab:green")
-        for th in mission.threats:
-            ax.add_patch(Circle(th.center, th.radius_m, color="tab:red", alpha=0.15))
-            ax.annotate(th.name, th.center, ha="center", fontsize=8, color="tab:red")
-        uavs = sorted(set(tracks) | {str(e.get("uav")) for e in events if e.get("kind") == "plan"})
-        cmap = plt.get_cmap("tab10" if len(uavs) <= 10 else "tab20")
-        color = {u: cmap(i % cmap.N) for i, u in enumerate(uavs)}
-        for u in uavs:
-            plans = [
-                e
-                for e in events
-                if e.get("kind") == "plan"
-                and e.get("uav") == u
-                and e.get("observer", u) == u
-                and isinstance(e.get("waypoints_enu"), list)
-            ]
-            for k, p in enumerate(plans):
-                w = np.asarray(p["waypoints_enu"], dtype=float)
-                last = k == len(plans) - 1
-                ax.plot(
-                    w[:, 0],
-                    w[:, 1],
-                    ls="--" if last else ":",
-                    lw=1.0,
-                    alpha=0.9 if last else 0.4,
-                    color=color[u],
-                    label=f"{u} planned ({p.get('channel', '?')})" if last else None,
-                )
-            tr = tracks.get(u)
-            if tr is not None and len(tr.t_s):
-                ax.plot(tr.enu[:, 0], tr.enu[:, 1], lw=1.8, color=color[u], label=f"{u} flown")
-                ax.plot(*tr.enu[0, :2], "o", color=color[u], ms=4)
-                ax.plot(*tr.enu[-1, :2], "s", color=color[u], ms=4)
-                accepted = [
-                    e
-                    for e in events
-                    if e.get("kind") == "mission_accepted"
-                    and e.get("observer") == u
-                    and e.get("uav", u) == u
-                ]
-                for e in accepted[1:]:
-                    at = _position_at(tr, float(e["t_s"]))
-                    if at is not None:
-                        ax.plot(*at, "^", color=color[u], ms=7, mec="k", mew=0.5)
-        for f in faults:
-            tr = tracks.get(str(f["uav"]))
-            at = None
-            if tr is not None and len(tr.t_s):
-                # a joiner's track begins after the join: mark where it appeared
-                at = _position_at(tr, max(float(f["t_s"]), float(tr.t_s[0])))
-            if at is not None:
-                ax.plot(*at, "x", color="k", ms=10, mew=2)
-                ax.annotate(
-                    f"{f['kind']} {f['uav']}",
-                    at,
-                    xytext=(5, 5),
-                    textcoords="offset points",
-                    fontsize=8,
-                )
-        if closest is not None:
-            a, b, d_m, t_s = closest
-            pa = _position_at(tracks[a], t_s) if a in tracks else None
-            pb = _position_at(tracks[b], t_s) if b in tracks else None
-            if pa is not None and pb is not None:
-                ax.plot(
-                    [pa[0], pb[0]],
-                    [pa[1], pb[1]],
-                    color="k",
-                    lw=1.2,
-                    marker="D",
-                    ms=3,
-                    label=f"closest flown in flight {d_m:.1f} m ({a}-{b}, t = {t_s:.1f} s)",
-                )
-        ax.plot([], [], "^", color="0.5", mec="k", label="replan accepted")
-        ax.plot([], [], "x", color="k", label="fault")
-        ax.set_aspect("equal", adjustable="datalim")
-        ax.set_xlabel("east [m]")
-        ax.set_ylabel("north [m]")
-        ax.set_title(f"{mission.name}: planned (dashed) and flown (solid)")
-        ax.grid(True, lw=0.3)
-        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False)
-        fig.tight_layout()
         fig.savefig(str(path), format="png", bbox_inches="tight")
     finally:
         plt.close(fig)
