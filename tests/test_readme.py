@@ -27,6 +27,7 @@ README = ROOT / "README.md"
 
 SETUP_MARK = "<!-- tests/test_readme.py: setup -->"
 COMMANDS_MARK = "<!-- tests/test_readme.py: operator commands -->"
+PLAN_MARK = "<!-- tests/test_readme.py: plan sample -->"
 
 # The plan JSON keys CONTRACTS.md promises, at the top and per UAV.
 PLAN_KEYS = {"mission", "origin", "safe_distance_m", "threats", "channels", "allocation",
@@ -145,6 +146,53 @@ def test_not_implemented_commands_are_the_ones_the_readme_names() -> None:
         if "not implemented yet" in " ".join(piece.split()):
             named |= set(re.findall(r"`swarmplan ([a-z-]+)", piece))
     assert named == stubs
+
+
+def blocks_after(text: str, mark: str, n: int) -> list[str]:
+    """The ``n`` code blocks after ``mark``."""
+    return [m.group(1) for m in _BLOCK.finditer(text, text.index(mark))][:n]
+
+
+_TIMES = re.compile(r"\d+\.\d+ s")
+
+
+def _plan_timing_masked(output: str) -> list[list[str]]:
+    """``plan``'s output as words per line, the machine-dependent times masked: the
+    plan_time_s column of the UAV table and every duration of the ``time:`` line."""
+    out: list[list[str]] = []
+    table = False
+    for line in output.strip("\n").splitlines():
+        words = line.split()
+        if words[:2] == ["UAV", "channel"]:
+            table = True
+        elif table and len(words) >= 5 and words[0] != "UAV":
+            words[3] = "<plan_time_s>"
+        elif table:
+            table = bool(words) and words[0] != "total"
+        if line.startswith("time:"):
+            words = _TIMES.sub("<t> s", line).split()
+        out.append(words)
+    return out
+
+
+def test_the_plan_sample_is_what_plan_prints(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    """The README's ``plan`` command and output, run again: the same lines, allocation,
+    lengths and separation; only the planning times may differ."""
+    pytest.importorskip("matplotlib")  # the sample draws --png
+    from agent.cli.main import main
+
+    command, shown = blocks_after(README.read_text(), PLAN_MARK, 2)
+    words = shlex.split(command.replace("\\\n", " "))
+    assert words[:2] == ["swarmplan", "plan"]
+    args = words[1:]
+    args[1] = str(ROOT / args[1])  # the mission, from the repository; outputs land in tmp_path
+    monkeypatch.chdir(tmp_path)
+    assert main(args) == 0
+    printed = capsys.readouterr().out
+    assert _plan_timing_masked(printed) == _plan_timing_masked(shown), printed
+    doc = json.loads((tmp_path / words[words.index("--json") + 1]).read_text())
+    assert f"min separation: {doc['min_separation_m']:.1f} m" in shown
 
 
 def _run(cmd: str, cwd: Path, timeout_s: float) -> subprocess.CompletedProcess[str]:
