@@ -113,8 +113,8 @@ def test_summary_gives_the_separation_in_flight_and_over_the_whole_run() -> None
     text = out.getvalue()
     assert "min flown separation 40.0 m in flight (uav1-uav2 at sim t=60.0 s), d_s 20 m: ok" \
         in text
-    assert "min separation 25.0 m over the whole run (uav1-uav2 at sim t=0.0 s, neither in " \
-        "flight), d_s 20 m: ok" in text
+    assert "min separation 25.0 m over the whole run, the formation at the starts and targets " \
+        "included (uav1-uav2 at sim t=0.0 s), d_s 20 m: ok" in text
     header = next(line for line in text.splitlines() if line.strip().startswith("uav "))
     assert header.split()[:7] == ["uav", "reached", "plans", "missions", "epoch",
                                   "sep_flying_m", "sep_all_m"]

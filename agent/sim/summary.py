@@ -38,10 +38,10 @@ def _separation_lines(s: Mapping[str, Any]) -> list[str]:
     ):
         a, b = s["min_separation_uavs"]
         d_m = s["min_separation_m"]
-        where = "" if s.get("min_separation_in_flight_m") is None else ", neither in flight"
         lines.append(
-            f"  min separation {d_m:.1f} m over the whole run ({a}-{b} at sim "
-            f"t={s['min_separation_t_s']:.1f} s{where}), d_s {d_s:g} m: {verdict(d_m)}\n"
+            f"  min separation {d_m:.1f} m over the whole run, the formation at the starts and "
+            f"targets included ({a}-{b} at sim t={s['min_separation_t_s']:.1f} s), "
+            f"d_s {d_s:g} m: {verdict(d_m)}\n"
         )
     return lines
 
