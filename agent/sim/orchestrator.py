@@ -35,7 +35,6 @@ What ``sim`` relies on from the agent runtime (API.md, "Agent runtime <-> sim or
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import math
 import shutil
@@ -44,10 +43,9 @@ import socket
 import sys
 import tempfile
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import FrameType
 from typing import Any, Literal, TextIO
 
 import pymap3d
@@ -56,8 +54,8 @@ from agent.errors import SimFailure, SimInterrupted
 from agent.sim.faults import VEHICLE_KINDS, Fault
 from agent.sim.mission import MissionView
 from agent.sim.options import SimOptions, SimOutcome
-from agent.sim.procs import ManagedProcess, PortPool, Supervisor, tail_text
-from agent.sim.px4 import Px4Instance, free_instances
+from agent.sim.procs import ManagedProcess, PortPool, Supervisor, signals_raise, tail_text
+from agent.sim.px4 import launch_px4, px4_clocks
 from agent.sim.report import (
     FaultRecord,
     UavFate,
@@ -132,33 +130,6 @@ class _Uav:
         return self.agent_fate == "running"
 
 
-@contextlib.contextmanager
-def _signals_raise() -> Iterator[None]:
-    """The first SIGINT/SIGTERM/SIGHUP interrupts the run; later ones are ignored while it stops.
-
-    SIGINT raises KeyboardInterrupt, the others :class:`SimInterrupted`; either way the run
-    stops its processes and still writes its report.
-    """
-    fired = False
-
-    def handler(signum: int, _frame: FrameType | None) -> None:
-        nonlocal fired
-        if fired:
-            return
-        fired = True
-        if signum == signal.SIGINT:
-            raise KeyboardInterrupt
-        raise SimInterrupted(signal.Signals(signum).name)
-
-    sigs = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
-    old = {s: signal.signal(s, handler) for s in sigs}
-    try:
-        yield
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
-
-
 class _Run:
     """State of one run; :func:`run_sim` is its only user."""
 
@@ -207,7 +178,11 @@ class _Run:
     def _launch_vehicle(self, sup: Supervisor, u: _Uav) -> None:
         lat, lon, alt = pymap3d.enu2geodetic(u.start[0], u.start[1], 0.0, *self.mission.origin)
         if self.opts.px4 is not None:
-            self._launch_px4(sup, u, (float(lat), float(lon), float(alt)))
+            taken = [p.px4_instance for p in self.uavs.values() if p.px4_instance is not None]
+            u.px4_instance, u.vehicle, u.relay = launch_px4(
+                sup, self.opts.px4, self.opts.python, u.uav, (float(lat), float(lon), float(alt)),
+                taken, self.work_dir, self.opts.speedup, self.clock_epoch, u.udp_port,
+                u.control_port, u.track_path)
             return
         argv = [
             self.opts.python, "-m", "sitl.vehicle",
@@ -221,44 +196,6 @@ class _Run:
             "--control-port", str(u.control_port),
         ]  # fmt: skip
         u.vehicle = sup.start(f"vehicle {u.uav}", argv, f"vehicle-{u.uav}.log")
-
-    def _launch_px4(self, sup: Supervisor, u: _Uav, home: tuple[float, float, float]) -> None:
-        """PX4 SIH instance and its relay (:mod:`agent.sim.px4`); the agent talks to the relay."""
-        assert self.opts.px4 is not None
-        taken = [p.px4_instance for p in self.uavs.values() if p.px4_instance is not None]
-        (u.px4_instance,) = free_instances(1, taken)
-        px4 = Px4Instance(self.opts.px4, u.px4_instance, home, self.work_dir / f"px4-{u.uav}",
-                          speed_factor=self.opts.speedup)
-        px4.folder.mkdir(parents=True, exist_ok=True)
-        u.vehicle = sup.start(f"px4 {u.uav}", px4.argv(), f"px4-{u.uav}.log", env=px4.env(),
-                              cwd=px4.folder)
-        argv = [
-            self.opts.python, "-m", "sitl.relay",
-            "--listen", str(px4.api_port),
-            "--agent-port", str(u.udp_port),
-            "--uav", u.uav,
-            "--track", str(u.track_path),
-            "--clock-epoch", f"{self.clock_epoch:.6f}",
-            "--speedup", f"{self.opts.speedup:g}",
-            "--control-port", str(u.control_port),
-            "--stats", str(self.work_dir / f"relay-{u.uav}.json"),
-        ]  # fmt: skip
-        u.relay = sup.start(f"relay {u.uav}", argv, f"relay-{u.uav}.log")
-
-    def px4_clocks(self) -> dict[str, Any]:
-        """Per UAV, PX4's clock against wall time as its relay measured it (``--px4``)."""
-        out: dict[str, Any] = {}
-        for u in self.uavs.values():
-            path = self.work_dir / f"relay-{u.uav}.json"
-            if u.relay is not None and path.exists():
-                import json
-
-                with contextlib.suppress(ValueError):
-                    stats = json.loads(path.read_text())
-                    out[u.uav] = {"clock_rate": stats.get("clock_rate"),
-                                  "slowest_rate": stats.get("slowest_rate"),
-                                  "instance": u.px4_instance}
-        return out
 
     def _launch_agent(self, sup: Supervisor, u: _Uav, peers: Sequence[_Uav]) -> None:
         argv = [
@@ -574,7 +511,8 @@ class _Run:
             unexpected_exits=self.unexpected,
         )
         if self.opts.px4 is not None:
-            report["px4"] = self.px4_clocks()
+            report["px4"] = px4_clocks(self.work_dir, {u.uav: u.px4_instance for u in
+                                                       self.uavs.values() if u.relay is not None})
         if ended == "interrupted":
             report["summary"]["ok"] = False
             report["summary"]["problems"].append("interrupted before the end")
@@ -616,7 +554,7 @@ def run_sim(opts: SimOptions, mission: MissionView, out: TextIO = sys.stdout) ->
     failure: SimFailure | None = None
     ok = False
     try:
-        with _signals_raise(), Supervisor(work_dir) as sup:
+        with signals_raise(), Supervisor(work_dir) as sup:
             try:
                 run.launch_fleet(sup)
                 run.wait_present()

@@ -23,16 +23,19 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import TracebackType
+from types import FrameType, TracebackType
+
+from agent.errors import SimInterrupted
 
 __all__ = [
     "ManagedProcess",
     "PortPool",
     "Supervisor",
     "group_alive",
+    "signals_raise",
     "tail_text",
     "unused_port",
 ]
@@ -250,3 +253,30 @@ class Supervisor:
             for p in live:
                 self.signal(p, signal.SIGKILL)
             time.sleep(0.02)
+
+
+@contextlib.contextmanager
+def signals_raise() -> Iterator[None]:
+    """The first SIGINT/SIGTERM/SIGHUP interrupts the run; later ones are ignored while it stops.
+
+    SIGINT raises KeyboardInterrupt, the others :class:`SimInterrupted`; either way the run
+    stops its processes and still writes its report.
+    """
+    fired = False
+
+    def handler(signum: int, _frame: FrameType | None) -> None:
+        nonlocal fired
+        if fired:
+            return
+        fired = True
+        if signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        raise SimInterrupted(signal.Signals(signum).name)
+
+    sigs = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+    old = {s: signal.signal(s, handler) for s in sigs}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)

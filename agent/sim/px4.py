@@ -13,13 +13,19 @@ parameters, ``PX4_SIM_SPEED_FACTOR`` from ``--speedup`` (1 for verification).
 
 from __future__ import annotations
 
+import contextlib
+import json
 import os
 import socket
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
-__all__ = ["MAX_INSTANCES", "Px4Instance", "free_instances", "px4_ports"]
+from agent.sim.procs import ManagedProcess, Supervisor
+
+__all__ = ["MAX_INSTANCES", "Px4Instance", "free_instances", "launch_px4", "px4_clocks",
+           "px4_ports"]
 
 MAX_INSTANCES = 10
 """PX4 gives instances 0-9 their own API port (14540 + i)."""
@@ -90,3 +96,41 @@ class Px4Instance:
             if not need.exists():
                 raise ValueError(f"--px4 {self.build}: no {need.relative_to(self.build)}; give "
                                  "a px4_sitl_default build folder (bin/px4 and etc/)")
+
+
+def launch_px4(sup: Supervisor, build: Path, python: str, uav: str,
+               home: tuple[float, float, float], taken: Sequence[int], work_dir: Path,
+               speedup: float, clock_epoch_s: float, agent_port: int, control_port: int,
+               track: Path) -> tuple[int, ManagedProcess, ManagedProcess]:
+    """Start a PX4 SIH instance for ``uav`` (home at ``home``) and its relay, which the
+    agent's MAVSDK talks to on ``agent_port``; (instance, PX4 process, relay process)."""
+    (instance,) = free_instances(1, taken)
+    px4 = Px4Instance(build, instance, home, work_dir / f"px4-{uav}", speed_factor=speedup)
+    px4.folder.mkdir(parents=True, exist_ok=True)
+    proc = sup.start(f"px4 {uav}", px4.argv(), f"px4-{uav}.log", env=px4.env(), cwd=px4.folder)
+    argv = [
+        python, "-m", "sitl.relay",
+        "--listen", str(px4.api_port),
+        "--agent-port", str(agent_port),
+        "--uav", uav,
+        "--track", str(track),
+        "--clock-epoch", f"{clock_epoch_s:.6f}",
+        "--speedup", f"{speedup:g}",
+        "--control-port", str(control_port),
+        "--stats", str(work_dir / f"relay-{uav}.json"),
+    ]  # fmt: skip
+    relay = sup.start(f"relay {uav}", argv, f"relay-{uav}.log")
+    return instance, proc, relay
+
+
+def px4_clocks(work_dir: Path, instances: Mapping[str, int | None]) -> dict[str, Any]:
+    """Per UAV, PX4's clock against wall time as its relay measured it (``--px4``)."""
+    out: dict[str, Any] = {}
+    for uav, instance in instances.items():
+        path = work_dir / f"relay-{uav}.json"
+        if path.exists():
+            with contextlib.suppress(ValueError):
+                stats = json.loads(path.read_text())
+                out[uav] = {"clock_rate": stats.get("clock_rate"),
+                            "slowest_rate": stats.get("slowest_rate"), "instance": instance}
+    return out
