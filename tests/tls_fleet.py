@@ -47,15 +47,16 @@ class TlsFleet:
     root: Path
     uavs: tuple[str, ...]
     operators: tuple[str, ...] = ()
+    observers: tuple[str, ...] = ()
 
     @classmethod
     def create(cls, root: Path, uavs: Sequence[str], operators: Sequence[str] = (),
-               extra: Sequence[str] = ()) -> TlsFleet:
+               extra: Sequence[str] = (), observers: Sequence[str] = ()) -> TlsFleet:
         """``extra`` ids get certificates from this CA but are not in the ACL (outsiders)."""
-        create_pki(root, [*uavs, *operators, *extra], days=2)
-        fleet = cls(root, tuple(uavs), tuple(operators))
-        for cn in [*uavs, *operators, *extra]:
-            write_tls_acl_config(fleet.config_path(cn), uavs, operators,
+        create_pki(root, [*uavs, *operators, *observers, *extra], days=2)
+        fleet = cls(root, tuple(uavs), tuple(operators), tuple(observers))
+        for cn in [*uavs, *operators, *observers, *extra]:
+            write_tls_acl_config(fleet.config_path(cn), uavs, operators, (), observers,
                                  credentials_dir=str(root / cn))
         return fleet
 

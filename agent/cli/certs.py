@@ -30,6 +30,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--relays", default="", metavar="ID,...",
                    help="also certify these Zenoh relays (CN = id); with --zenoh-acl they may "
                         "forward every swarm message")
+    p.add_argument("--observers", default="", metavar="ID,...",
+                   help="also certify these observers (CN = id), e.g. `swarmplan watch`; with "
+                        "--zenoh-acl they may only subscribe: never put, never a token")
     p.add_argument("--zenoh-acl", type=Path, default=None, metavar="FILE.json5",
                    help="write the fleet's Zenoh config (mutual TLS + access control: each UAV "
                         "may put only under its own keys) to this file")
@@ -43,13 +46,15 @@ def run(args: argparse.Namespace) -> int:
     from agent.swarm.certs import create_pki
 
     uavs, operators, relays = _ids(args.uavs), _ids(args.operators), _ids(args.relays)
+    observers = _ids(args.observers)
     if not 1 <= args.days <= 3650:
         print(f"swarmplan certs: --days {args.days} must be between 1 and 3650", file=sys.stderr)
         return 2
     try:
-        if args.zenoh_acl is not None or operators or relays:
-            fleet_acl(uavs, operators, relays)  # every id valid and in one role, before writing
-        pki = create_pki(args.out, [*uavs, *operators, *relays], days=args.days,
+        if args.zenoh_acl is not None or operators or relays or observers:
+            # every id valid and in one role, before anything is written
+            fleet_acl(uavs, operators, relays, observers)
+        pki = create_pki(args.out, [*uavs, *operators, *relays, *observers], days=args.days,
                          overwrite=args.overwrite)
     except (ValueError, InvalidIdError) as exc:
         print(f"swarmplan certs: {exc}", file=sys.stderr)
@@ -61,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
           + ", ".join(f"{u} -> {d}" for u, d in pki.uav_dirs.items()))
     if args.zenoh_acl is not None:
         try:
-            write_tls_acl_config(args.zenoh_acl, uavs, operators, relays,
+            write_tls_acl_config(args.zenoh_acl, uavs, operators, relays, observers,
                                  credentials_dir=args.credentials_dir or CREDENTIALS_DIR)
         except OSError as exc:
             print(f"swarmplan certs: cannot write {args.zenoh_acl}: {exc}", file=sys.stderr)

@@ -9,7 +9,8 @@ With mutual TLS every link carries the peer's certificate, whose common name is 
   protocol allows announcements) and declare only its own liveliness token
   (``swarmplan/<mission>/alive/<uav>/*``);
 * an operator (a ground station's certificate) may put only the go (``swarmplan/<mission>/go``);
-* every fleet member, operator and relay may subscribe to and query the swarm's keys;
+* every fleet member, operator, relay and observer may subscribe to and query the swarm's keys;
+* an observer (``swarmplan watch``'s certificate) may do nothing else: no put, no token;
 * a relay (``router.json5``) forwards everyone's messages, so it may put anything under
   ``swarmplan/**``: a relay's certificate is as trusted as the whole fleet.
 
@@ -67,8 +68,11 @@ def _rule(rule_id: str, flow: str, messages: Sequence[str],
 
 
 def fleet_acl(uavs: Iterable[str], operators: Iterable[str] = (),
-              relays: Iterable[str] = ()) -> dict[str, Any]:
+              relays: Iterable[str] = (), observers: Iterable[str] = ()) -> dict[str, Any]:
     """The ``access_control`` block for a fleet (certificate common names = the ids given).
+
+    Observers are only in the subject every rule of reading names: with the default denial,
+    any put or token of theirs is dropped by every node it reaches.
 
     Raises:
         ValueError: an invalid id, a duplicate, or an id in two roles.
@@ -76,7 +80,8 @@ def fleet_acl(uavs: Iterable[str], operators: Iterable[str] = (),
     fleet = _ids(uavs, "uav id")
     ops = _ids(operators, "operator id")
     rel = _ids(relays, "relay id")
-    every = fleet + ops + rel
+    obs = _ids(observers, "observer id")
+    every = fleet + ops + rel + obs
     if not fleet:
         raise ValueError("uav ids: give at least one UAV id")
     if len(set(every)) != len(every):
@@ -110,15 +115,15 @@ def fleet_acl(uavs: Iterable[str], operators: Iterable[str] = (),
 
 
 def tls_acl_config(uavs: Sequence[str], operators: Sequence[str] = (),
-                   relays: Sequence[str] = (), *, credentials_dir: str = CREDENTIALS_DIR,
-                   port: int = 7447) -> dict[str, Any]:
+                   relays: Sequence[str] = (), observers: Sequence[str] = (), *,
+                   credentials_dir: str = CREDENTIALS_DIR, port: int = 7447) -> dict[str, Any]:
     """A whole peer-mode session config: ``peer-tls.json5``'s settings plus :func:`fleet_acl`.
 
     Every UAV listens on ``tls/0.0.0.0:<port>`` and connects to ``tls/<uav>:<port>`` of every
     fleet member (host names must resolve and match the certificates, as in peer-tls.json5).
     ``credentials_dir`` holds ``ca.pem``, ``uav.pem`` and ``uav.key``.
     """
-    acl = fleet_acl(uavs, operators, relays)
+    acl = fleet_acl(uavs, operators, relays, observers)
     cred = credentials_dir.rstrip("/")
     return {
         "mode": "peer",
@@ -150,15 +155,17 @@ def render_json5(config: dict[str, Any], header: Sequence[str]) -> str:
 
 
 def write_tls_acl_config(path: Path, uavs: Sequence[str], operators: Sequence[str] = (),
-                         relays: Sequence[str] = (), *,
+                         relays: Sequence[str] = (), observers: Sequence[str] = (), *,
                          credentials_dir: str = CREDENTIALS_DIR) -> Path:
     """Write :func:`tls_acl_config` to ``path`` (readable by all: it holds no secret)."""
-    config = tls_acl_config(uavs, operators, relays, credentials_dir=credentials_dir)
+    config = tls_acl_config(uavs, operators, relays, observers, credentials_dir=credentials_dir)
     roles = f"UAVs {', '.join(uavs)}"
     if operators:
         roles += f"; operators {', '.join(operators)}"
     if relays:
         roles += f"; relays {', '.join(relays)}"
+    if observers:
+        roles += f"; observers {', '.join(observers)}"
     header = [
         "Zenoh peer session with mutual TLS and access control, written by `swarmplan certs",
         f"--zenoh-acl` for {roles}.",
