@@ -14,6 +14,7 @@ Wings, lowest first; a wing imports only from wings below it (``tests/test_layer
 ``runtime``    one UAV's agent: its lifecycle and collaborators, the swarm link, clocks,
                events, systemd notification
 ``export``     the plan for other tools: QGroundControl, GeoJSON, a picture
+``watch``      the operator's read-only live view: observer model, snapshot JSON, web server
 ``sim``        the local swarm for development: orchestrator, faults, processes, report
 ``cli``        the ``swarmplan`` commands (top: may import any wing)
 =============  ===========================================================================

@@ -29,6 +29,7 @@ __all__ = [
     "UploadRefused",
     "VehicleError",
     "VehicleTimeout",
+    "WatchError",
 ]
 
 
@@ -165,3 +166,9 @@ class SimInterrupted(SimError):
     """SIGTERM or SIGHUP to ``sim``: stop the swarm and report what happened so far."""
 
     outcome = "sim_interrupted"
+
+
+class WatchError(AgentError):
+    """``swarmplan watch`` could not serve (its address is taken or not this machine's)."""
+
+    outcome = "watch_error"

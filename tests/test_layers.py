@@ -14,7 +14,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 
-WINGS = ["errors", "mission", "swarm", "autopilot", "protocol", "runtime", "export", "sim", "cli"]
+WINGS = ["errors", "mission", "swarm", "autopilot", "protocol", "runtime", "export", "watch",
+         "sim", "cli"]
 """``agent``'s wings, lowest first (agent/__init__.py)."""
 MAY_IMPORT = {
     "errors": set(),
@@ -24,7 +25,8 @@ MAY_IMPORT = {
     "protocol": {"errors", "mission", "swarm"},
     "runtime": {"errors", "mission", "swarm", "autopilot", "protocol"},
     "export": {"errors", "mission"},
-    "sim": {"errors", "mission", "swarm", "autopilot", "protocol", "runtime", "export"},
+    "watch": {"errors", "mission", "swarm", "protocol"},
+    "sim": {"errors", "mission", "swarm", "autopilot", "protocol", "runtime", "export", "watch"},
     "cli": set(WINGS),
 }
 MAX_LINES = 600

@@ -29,6 +29,7 @@ COMMANDS: dict[str, tuple[str | None, str]] = {
     "sim": ("agent.cli.sim", "run a local swarm: one vehicle simulator and one agent per UAV"),
     "run": ("agent.cli.run", "the onboard agent for one UAV"),
     "go": ("agent.cli.go", "give a waiting swarm the operator's go, over Zenoh"),
+    "watch": ("agent.cli.watch", "a read-only live view of a flying swarm in the browser"),
     "certs": ("agent.cli.certs", "create a swarm CA and per-UAV certificates"),
     "install-service": (
         "agent.cli.install_service",
