@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 from agent.sim.faults import FAULT_KINDS, Fault, FaultError, build_schedule, parse_fault
+from agent.sim.liveview import DEFAULT_PORT
 
 __all__ = ["add_arguments", "run"]
 
@@ -70,6 +71,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="draw planned paths, flown tracks, faults and replans",
     )
     parser.add_argument("--quiet", action="store_true", help="no live status, only the summary")
+    parser.add_argument(
+        "--watch", type=int, nargs="?", const=DEFAULT_PORT, default=None, metavar="PORT",
+        help="serve the live view (swarmplan watch) beside the swarm on 127.0.0.1:PORT "
+        "(default 8765); its URL is the first line printed",
+    )
     parser.add_argument(
         "--clock-skew", action="append", default=[], metavar="ID=S",
         help="offset that agent's wall clock by S seconds (plans must not care); repeatable",
@@ -140,6 +146,8 @@ def run(args: argparse.Namespace) -> int:
         problem = _px4_problem(args.px4, faults, len(mission.fleet))
         if problem:
             return _bad(problem)
+    if args.watch is not None and not 1 <= args.watch <= 65535:
+        return _bad(f"--watch {args.watch}: a TCP port, 1..65535")
     try:
         skews = tuple(_parse_skew(s) for s in args.clock_skew)
     except ValueError as exc:
@@ -157,6 +165,7 @@ def run(args: argparse.Namespace) -> int:
         logs=args.logs,
         start_timeout_s=args.start_timeout_s,
         clock_skew_s=skews,
+        watch_port=args.watch,
         px4=args.px4.resolve() if args.px4 is not None else None,
     )
     try:

@@ -34,6 +34,8 @@ class SimOptions:
     px4: Path | None = None
     """A PX4 ``px4_sitl_default`` build folder: fly real PX4 SIH instances instead of the
     project's vehicle simulator (:mod:`agent.sim.px4`)."""
+    watch_port: int | None = None
+    """Serve the live view (``swarmplan watch``) on this loopback port (``--watch``)."""
     clock_skew_s: tuple[tuple[str, float], ...] = ()
     """(uav, seconds) added to that agent's wall clock: shows that plans never compare clocks
     across agents. Its events' t_s are skewed by as much (sped up)."""

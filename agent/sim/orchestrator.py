@@ -54,6 +54,7 @@ import pymap3d
 
 from agent.errors import SimFailure, SimInterrupted
 from agent.sim.faults import VEHICLE_KINDS, Fault
+from agent.sim.liveview import listening, watch_argv, watch_url
 from agent.sim.mission import MissionView
 from agent.sim.options import SimOptions, SimOutcome
 from agent.sim.procs import ManagedProcess, PortPool, Supervisor, tail_text
@@ -176,6 +177,8 @@ class _Run:
         self.unexpected: list[str] = []
         self.go_wall: float | None = None
         self._go_proc: ManagedProcess | None = None
+        self.watch: ManagedProcess | None = None
+        """``--watch``: the live view's process."""
         self._go_attempts = 0
         self._go_started = 0.0
         self._go_done = False
@@ -285,6 +288,10 @@ class _Run:
         fleet = [
             self._new_uav(uid, start, joined=False) for uid, start in self.mission.fleet.items()
         ]
+        if self.opts.watch_port is not None:  # first: the go waits for it (sim.liveview)
+            self.watch = sup.start("watch", watch_argv(
+                self.opts.python, self.opts.mission_path, self.opts.watch_port,
+                [u.endpoint for u in fleet], self.opts.speedup, self.clock_epoch), "watch.log")
         for u in fleet:
             self._launch_vehicle(sup, u)
         for u in fleet:
@@ -360,10 +367,13 @@ class _Run:
             if self.unexpected:
                 raise SimFailure(self._failure_text("a process died while the swarm started"))
             missing = {u.uav: fleet - {u.uav} - self._seen_joined(u) for u in self.uavs.values()}
-            if not any(missing.values()):
+            watching = self.watch is None or not self.watch.running() or listening(
+                self.opts.watch_port or 0)  # a watch that died does not hold the flight up
+            if not any(missing.values()) and watching:
                 return
             if time.monotonic() > deadline:
-                detail = "; ".join(f"{k} misses {sorted(v)}" for k, v in missing.items() if v)
+                detail = "; ".join([f"{k} misses {sorted(v)}" for k, v in missing.items() if v]
+                                   + ([] if watching else ["the live view is not listening"]))
                 raise SimFailure(
                     self._failure_text(
                         f"agents did not all meet within {self.opts.start_timeout_s:g} s: {detail}"
@@ -607,6 +617,8 @@ def run_sim(opts: SimOptions, mission: MissionView, out: TextIO = sys.stdout) ->
         SimFailure: the swarm could not be started (the message carries the logs' tails); the
             report is written all the same, with ``summary.ended`` "start_failed".
     """
+    if opts.watch_port is not None:
+        print(f"live view: {watch_url(opts.watch_port)}", file=out, flush=True)
     keep = opts.logs is not None
     work_dir = (
         opts.logs if opts.logs is not None else Path(tempfile.mkdtemp(prefix="swarmplan-sim-"))

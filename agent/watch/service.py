@@ -1,10 +1,11 @@
 """One ``swarmplan watch`` process: bus, observer, frames and web server, started and stopped
 together.
 
-Start-up binds the web server first (a taken port fails at once, before any Zenoh session),
-then opens the bus as an observer. SIGINT and SIGTERM lead to one exit path: the frame and
-observer tasks are cancelled, the web server closes its streams under ``shutdown_timeout_s``,
-and the Zenoh session is closed last (an unclosed one hangs the interpreter, FINDINGS.md).
+Start-up opens the bus as an observer and subscribes, and only then listens: whoever can
+connect to the port (``sim --watch`` before its go) knows that the observer hears the swarm.
+SIGINT and SIGTERM lead to one exit path: the streams end, the frame and observer tasks are
+cancelled, the Zenoh session is closed (an unclosed one hangs the interpreter, FINDINGS.md),
+and the web server stops under ``shutdown_timeout_s``.
 """
 
 from __future__ import annotations
@@ -54,6 +55,21 @@ class WatchOptions:
     shutdown_timeout_s: float = 3.0
 
 
+async def _listen(runner: web.AppRunner, opts: WatchOptions) -> str:
+    """Bind and listen; the URL (WatchError when the address cannot be bound)."""
+    site = web.TCPSite(runner, opts.host, opts.port)
+    try:
+        await site.start()
+    except OSError as exc:
+        raise WatchError(f"cannot listen on {opts.host}:{opts.port}: {exc.strerror or exc}"
+                         ) from exc
+    host, port = runner.addresses[0][:2]
+    shown = f"[{host}]" if ":" in str(host) else str(host)
+    url = f"http://{shown}:{port}/"
+    log.info("live view at %s", url)
+    return url
+
+
 async def serve(mission: Mission, bus_config: BusConfig, opts: WatchOptions,
                 ready: Callable[[str], None] | None = None,
                 stop: asyncio.Event | None = None) -> None:
@@ -82,29 +98,24 @@ async def serve(mission: Mission, bus_config: BusConfig, opts: WatchOptions,
         with suppress(NotImplementedError, RuntimeError):  # not the main thread (tests)
             loop.add_signal_handler(sig, stop.set)
     try:
-        site = web.TCPSite(runner, opts.host, opts.port)
-        try:
-            await site.start()
-        except OSError as exc:
-            raise WatchError(f"cannot listen on {opts.host}:{opts.port}: {exc.strerror or exc}"
-                             ) from exc
-        host, port = runner.addresses[0][:2]
-        shown = f"[{host}]" if ":" in str(host) else str(host)
-        url = f"http://{shown}:{port}/"
-        log.info("live view of %s at %s", mission.name, url)
         async with Bus.open(bus_config) as bus:
             bus_holder.append(bus)
             observer = Observer(bus, mission, model)
-            async with asyncio.TaskGroup() as tg:
-                tasks = [tg.create_task(observer.run(), name="watch-observer")]
-                await observer.started.wait()
-                tasks.append(tg.create_task(frames.run(), name="watch-frames"))
-                if ready is not None:
-                    ready(url)
-                await stop.wait()
-                await frames.close()
-                for task in tasks:
-                    task.cancel()
+            try:
+                async with asyncio.TaskGroup() as tg:
+                    tasks = [tg.create_task(observer.run(), name="watch-observer")]
+                    await observer.started.wait()
+                    # Listening means observing: ``sim --watch`` waits for the port first.
+                    url = await _listen(runner, opts)
+                    tasks.append(tg.create_task(frames.run(), name="watch-frames"))
+                    if ready is not None:
+                        ready(url)
+                    await stop.wait()
+                    await frames.close()
+                    for task in tasks:
+                        task.cancel()
+            except* WatchError as group:  # the TaskGroup wraps what its body raised
+                raise group.exceptions[0] from None
             bus_holder.clear()
     finally:
         for sig in (signal.SIGINT, signal.SIGTERM):
