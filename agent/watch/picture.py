@@ -9,8 +9,11 @@ live view"); keys are only ever added. Per UAV:
   it is stopping), ``status`` the State's own word;
 * ``plan``: its latest commit (waypoints, speed, ``depart_s`` on its epoch's plan clock) and
   ``plan_t_s``, that clock now (null when unknown);
-* ``planned_enu``: where the plan puts it now; ``deviation_m``: how far its last State was from
-  where the plan put it when the State arrived (null while it is not under way on the plan);
+* ``planned_enu``: where the plan puts it now; ``deviation_m``: how far (horizontally, as the
+  agent judges its own deviation) its last State was from where the plan put it when the
+  State arrived (null while it is not under way on the plan). It includes the State's
+  delivery, up to ``agent.watch.observer.DRAIN_S`` of wall time: 0.5 m at 10 m/s, 2.5 m in a
+  ``sim --speedup 5``;
 * ``ghost_enu``: for a lost UAV, where its plan puts it now (its autopilot flies on with its
   last mission); its last reported position when no plan clock is known.
 
@@ -20,6 +23,7 @@ recent round's announcer, members and digest agreement, the event list, the drop
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from typing import Any, Final, Literal
 
@@ -123,8 +127,8 @@ def uav_picture(model: WatchModel, rec: UavRecord, now_s: float) -> dict[str, An
         at_t = model.plan_time(c.epoch, rec.state_at_s)
         if at_t is not None and (at_t >= traj.depart_s or state != "flying"):
             where = traj.position_at(at_t)
-            out["deviation_m"] = round(float(np.linalg.norm(np.subtract(st.position_enu,
-                                                                        where))), 2)
+            off = (st.position_enu[0] - float(where[0]), st.position_enu[1] - float(where[1]))
+            out["deviation_m"] = round(math.hypot(*off), 2)
     return out
 
 

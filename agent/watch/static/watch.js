@@ -101,7 +101,7 @@ function marker(parent, cls, u) {
   return child(parent, `g.${cls}[data-uav="${u.id}"]`, () => {
     const g = el("g", { class: cls, "data-uav": u.id }, parent);
     el("path", { d: "M0,-11L7,8L0,4L-7,8Z", class: "body" }, g);
-    el("text", { x: 10, y: -8 }, g);
+    el("text", cls === "ghost" ? { x: 10, y: 18 } : { x: 10, y: -8 }, g);
     return g;
   });
 }
