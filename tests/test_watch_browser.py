@@ -81,6 +81,17 @@ def truth_at(truth: Truth, uav: str, t_s: float) -> tuple[float, float, float] |
     return (p0[0] + f * (p1[0] - p0[0]), p0[1] + f * (p1[1] - p0[1]), p0[2] + f * (p1[2] - p0[2]))
 
 
+def screenshot(page: Any, path: Path) -> None:
+    """The page as a PNG, in 64 colours when Pillow is there (the README's copy stays small)."""
+    page.screenshot(path=str(path))
+    try:
+        from PIL import Image
+    except ImportError:
+        return
+    with Image.open(path) as img:
+        img.convert("RGB").quantize(64).save(path, optimize=True)
+
+
 def get_state(url: str) -> dict[str, Any]:
     with urllib.request.urlopen(url + "api/state", timeout=5) as r:
         body: dict[str, Any] = json.loads(r.read())
@@ -167,10 +178,10 @@ def test_the_page_shows_the_swarm_flying_a_loss_as_a_ghost_and_new_epochs(
                 except OSError:
                     break  # the run is ending: its processes are being stopped
                 if len(snapshots) == 8:
-                    page.screenshot(path=str(shot))
+                    screenshot(page, shot)
                 page.wait_for_timeout(500)  # pacing of the sampling only; nothing waits on it
             if not shot.exists():
-                page.screenshot(path=str(shot))
+                screenshot(page, shot)
             frames = page.evaluate("window.watchStats.frames")
             epochs = page.evaluate("window.watchStats.epochs")
             out, _ = sim.communicate(timeout=300)

@@ -174,6 +174,9 @@ def test_digest_agreement_per_epoch_and_a_mismatch_event() -> None:
     snap = picture(m, T0 + 1, Clock(), 20.0)
     assert [(r["epoch"], r["agreement"]) for r in snap["rounds"]] == [(1, "agreed"),
                                                                        (2, "mismatch")]
+    assert snap["rounds"][0]["digests"] == [{"digest": "aa" * 6, "uavs": ["uav1", "uav2"]}]
+    assert snap["rounds"][1]["digests"] == [{"digest": "aa" * 6, "uavs": ["uav1"]},
+                                            {"digest": "bb" * 6, "uavs": ["uav2"]}]
     assert snap["events"][-1]["kind"] == "digest_mismatch"
     assert snap["epoch"] == 2 and snap["announcer"] == "uav1"
 

@@ -68,8 +68,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"swarmplan watch: {exc}; install the watch extra: pip install 'swarmplan[watch]'",
               file=sys.stderr)
         return EXIT_FAILURE
+    from agent.watch.observer import OBSERVER_LEASE_S
+
     bus = BusConfig(connect=tuple(args.connect), config_file=args.zenoh,
-                    multicast_scouting=None if args.zenoh else not args.connect)
+                    multicast_scouting=None if args.zenoh else not args.connect,
+                    lease_s=OBSERVER_LEASE_S)
     opts = WatchOptions(host=args.host, port=args.port, rate_hz=args.rate_hz,
                         speedup=args.speedup, clock_epoch_unix_s=args.clock_epoch)
 

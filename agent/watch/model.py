@@ -16,12 +16,13 @@ where along its plan it is, and when (``Round.estimated``).
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import math
 from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Final, Literal
+from typing import Any, Final, Literal
 
 import numpy as np
 
@@ -37,12 +38,14 @@ from agent.swarm.messages import (
     PlanCommit,
     State,
     Status,
+    Vec3,
 )
 from planners.scene import Trajectory
 
 __all__ = [
     "MAX_EVENTS",
     "EventKind",
+    "PlanPath",
     "Round",
     "SwarmEvent",
     "UavRecord",
@@ -58,6 +61,8 @@ on a clock."""
 HEADING_MIN_SPEED_M_S: Final = 0.5
 """Slower than this, the velocity says nothing about the heading: the last one is kept [m/s]."""
 
+_UNDER_WAY: Final = frozenset({Status.FLYING, Status.HOLDING, Status.ARRIVED})
+"""Statuses in which a UAV is on (or at the end of) its committed plan."""
 GO_REPEAT_S: Final = 10.0
 """Gos from one issuer closer together than this are one go (``swarmplan go`` repeats) [s]."""
 
@@ -81,6 +86,41 @@ class SwarmEvent:
 
 
 @dataclass(frozen=True)
+class PlanPath:
+    """A commit as the page shows it, made once when it arrives: every frame then only looks
+    up a position (the planners' ``Trajectory.position_at`` recomputes its leg times per call,
+    which made a 20-UAV frame cost milliseconds)."""
+
+    times_s: tuple[float, ...]
+    """When the plan reaches each waypoint, on its epoch's plan clock [s]
+    (``Trajectory.times``)."""
+    points: tuple[Vec3, ...]
+    entry: dict[str, Any] = field(compare=False)
+    """The ``plan`` entry of ``/api/state`` but its clock (``plan_t_s``)."""
+
+    @classmethod
+    def of(cls, commit: PlanCommit, traj: Trajectory) -> PlanPath:
+        points = tuple((float(e), float(n), float(u)) for e, n, u in traj.waypoints)
+        entry = {"epoch": commit.epoch, "revision": commit.revision,
+                 "priority": commit.priority, "channel": commit.channel,
+                 "speed_m_s": commit.speed_m_s, "depart_s": round(commit.depart_s, 3),
+                 "waypoints_enu": [[round(c, 2) for c in w] for w in commit.waypoints_enu]}
+        return cls(tuple(float(x) for x in traj.times()), points, entry)
+
+    def position_at(self, t_s: float) -> Vec3:
+        """Where the plan is at ``t_s``: its start before departure, its end after arrival."""
+        ts, pts = self.times_s, self.points
+        if t_s <= ts[0]:
+            return pts[0]
+        i = bisect.bisect_right(ts, t_s)
+        if i >= len(ts):
+            return pts[-1]
+        f = (t_s - ts[i - 1]) / (ts[i] - ts[i - 1]) if ts[i] > ts[i - 1] else 1.0
+        a, b = pts[i - 1], pts[i]
+        return (a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]), a[2] + f * (b[2] - a[2]))
+
+
+@dataclass(frozen=True)
 class UavRecord:
     """One UAV as heard on the bus."""
 
@@ -95,7 +135,11 @@ class UavRecord:
     """Its latest commit (highest epoch, then revision)."""
     trajectory: Trajectory | None = field(default=None, compare=False)
     """``commit`` as the planners' trajectory, on its epoch's plan clock."""
+    path: PlanPath | None = None
     commit_at_s: float = -math.inf
+    deviation_m: float | None = None
+    """How far (horizontally, as the agent judges its own) ``state`` was from where its plan
+    put it when the State arrived [m]; None while it is not under way on a plan."""
     live: bool = False
     """It has a liveliness token now."""
     lost_at_s: float | None = None
@@ -239,11 +283,21 @@ class WatchModel:
         heading = _heading_deg(msg.velocity_enu)
         rec = dataclasses.replace(
             rec, state=msg, state_at_s=now_s,
-            heading_deg=heading if heading is not None else rec.heading_deg)
+            heading_deg=heading if heading is not None else rec.heading_deg,
+            deviation_m=self._deviation(rec, msg, now_s))
         self._put(rec)
         if (msg.status is Status.FLYING and rec.commit is not None and rec.trajectory is not None
                 and rec.commit.epoch not in self.rounds):
             self._estimate_start(rec.commit.epoch, rec.trajectory, msg, now_s)
+
+    def _deviation(self, rec: UavRecord, msg: State, now_s: float) -> float | None:
+        if rec.commit is None or rec.path is None or msg.status not in _UNDER_WAY:
+            return None
+        at_t = self.plan_time(rec.commit.epoch, now_s)
+        if at_t is None or (at_t < rec.path.times_s[0] and msg.status is Status.FLYING):
+            return None  # flying its previous plan until this one departs
+        where = rec.path.position_at(at_t)
+        return math.hypot(msg.position_enu[0] - where[0], msg.position_enu[1] - where[1])
 
     def _estimate_start(self, epoch: int, traj: Trajectory, msg: State, now_s: float) -> None:
         """The plan clock's zero of an epoch whose announcement was missed, from a flying UAV's
@@ -302,8 +356,9 @@ class WatchModel:
         try:
             traj = commit_trajectory(msg)
         except ValueError:
-            traj = None  # a shape the planners refuse; drawn, never put on a clock
-        self._put(dataclasses.replace(rec, commit=msg, trajectory=traj, commit_at_s=now_s))
+            return  # a shape the planners refuse (the decoder passed it): nothing to draw
+        self._put(dataclasses.replace(rec, commit=msg, trajectory=traj,
+                                      path=PlanPath.of(msg, traj), commit_at_s=now_s))
         if old is None or old.epoch != msg.epoch:
             self._event(now_s, "plan", msg.uav, msg.epoch,
                         text=f"{msg.uav} committed its epoch {msg.epoch} plan ({msg.channel})")

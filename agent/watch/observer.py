@@ -1,10 +1,11 @@
 """The observer's side of the bus: every key of the mission, decoded, into the model.
 
 Read-only by construction: this module only subscribes (tokens, announcements, digests,
-commits, the go as they arrive; States drained from a Zenoh ring, as the agents do, which costs
-about half the CPU of a callback per sample); it never puts and declares no liveliness token,
-so the agents never count the observer as a member. With access control its certificate is an
-observer's (``swarmplan certs --observers``), which may subscribe and nothing else.
+commits, the go as they arrive; States kept in a Zenoh ring and drained when a frame is built,
+which costs about half the CPU of a callback per sample and wakes the loop once per frame); it
+never puts and declares no liveliness token, so the agents never count the observer as a
+member. With access control its certificate is an observer's (``swarmplan certs
+--observers``), which may subscribe and nothing else.
 
 Every payload passes the agents' strict decoder (:class:`agent.swarm.decode.Decoder`): a
 malformed or forged message is dropped and counted, and the counts (decoder's and bus's) reach
@@ -27,14 +28,17 @@ from agent.swarm.keys import Topic
 from agent.swarm.messages import Limits
 from agent.watch.model import WatchModel
 
-__all__ = ["DRAIN_S", "STATE_RING", "Observer", "mission_limits"]
+__all__ = ["OBSERVER_LEASE_S", "STATE_RING", "Observer", "mission_limits"]
 
 log = logging.getLogger("agent.watch.observer")
 
-DRAIN_S: Final = 0.1
-"""States are drained, and drop counts read, this often [s, wall]: twice the page's rate."""
 STATE_RING: Final = 1024
-"""States kept between two drains (the oldest go first): 0.1 s of far more than 100 UAVs."""
+"""States kept between two drains (the oldest go first): 10 s of 20 UAVs' States at 5 Hz.
+Every frame and every snapshot drains first, so the ring holds one frame's worth."""
+OBSERVER_LEASE_S: Final = 5.0
+"""The observer's own Zenoh lease [s]. It is no member, so nobody needs to notice its loss
+quickly; the agents' 1 s lease means 4 keep-alives a second to each of them (80 a second to
+20 UAVs) for nothing. The agents' losses are seen by their own leases (FINDINGS.md)."""
 
 
 def mission_limits(mission: Mission) -> Limits:
@@ -93,14 +97,13 @@ class Observer:
         finally:
             sub.close()
 
-    async def _drain_loop(self) -> None:
+    async def _hold_states(self) -> None:
+        """Keep the States' ring declared; :meth:`drain` empties it (each frame does, first)."""
         self._states = self.bus.mailbox(keys.topic_all(self.mission, Topic.STATE),
                                         capacity=STATE_RING)
         self.started.set()
         try:
-            while True:
-                self.drain()
-                await asyncio.sleep(DRAIN_S)
+            await asyncio.Event().wait()  # until cancelled
         finally:
             self._states.close()
             self._states = None
@@ -111,7 +114,7 @@ class Observer:
             async with asyncio.TaskGroup() as tg:
                 tg.create_task(self._tokens(), name="watch-tokens")
                 tg.create_task(self._messages(), name="watch-messages")
-                tg.create_task(self._drain_loop(), name="watch-states")
+                tg.create_task(self._hold_states(), name="watch-states")
         finally:
             log.info("observer stopped after %d messages, %d dropped", self.model.messages,
                      self.decoder.drops.total)

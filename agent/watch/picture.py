@@ -11,8 +11,8 @@ live view"); keys are only ever added. Per UAV:
   ``plan_t_s``, that clock now (null when unknown);
 * ``planned_enu``: where the plan puts it now; ``deviation_m``: how far (horizontally, as the
   agent judges its own deviation) its last State was from where the plan put it when the
-  State arrived (null while it is not under way on the plan). It includes the State's
-  delivery, up to ``agent.watch.observer.DRAIN_S`` of wall time: 0.5 m at 10 m/s, 2.5 m in a
+  State was drained (null while it is not under way on the plan). That includes the State's
+  wait in the ring, up to one frame (0.1 s of wall time at 10 Hz): 1 m at 10 m/s, 5 m in a
   ``sim --speedup 5``;
 * ``ghost_enu``: for a lost UAV, where its plan puts it now (its autopilot flies on with its
   last mission); its last reported position when no plan clock is known.
@@ -23,7 +23,6 @@ recent round's announcer, members and digest agreement, the event list, the drop
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterable
 from typing import Any, Final, Literal
 
@@ -33,7 +32,8 @@ from agent.swarm import keys
 from agent.swarm.messages import Status
 from agent.watch.model import Round, UavRecord, WatchModel
 
-__all__ = ["SCHEMA", "STATES", "Clock", "agreement", "closest_pair", "display_state",
+__all__ = ["SCHEMA", "STATES", "Clock", "agreement", "closest_pair", "digest_groups",
+           "display_state",
            "picture", "uav_picture"]
 
 SCHEMA: Final = 1
@@ -47,8 +47,9 @@ _OF_STATUS: Final[dict[Status, str]] = {
     Status.ARRIVED: "arrived", Status.LANDED: "arrived",
     Status.FAILED: "lost", Status.STOPPING: "lost",
 }
-ROUNDS_SHOWN: Final = 8
-EVENTS_SHOWN: Final = 60
+ROUNDS_SHOWN: Final = 6
+EVENTS_SHOWN: Final = 30
+"""The newest events in each snapshot (the page keeps what it has shown, by ``seq``)."""
 Vec = list[float]
 Agreement = Literal["agreed", "pending", "mismatch"]
 
@@ -104,31 +105,21 @@ def uav_picture(model: WatchModel, rec: UavRecord, now_s: float) -> dict[str, An
     if st is not None:
         alloc = model.allocation.get(st.epoch, {})
         out["channel"] = alloc.get(rec.uav, "")
-    c, traj = rec.commit, rec.trajectory
-    if c is None:
+    c, path = rec.commit, rec.path
+    if c is None or path is None:
         if state == "lost" and st is not None:
             out["ghost_enu"] = _vec(st.position_enu)
         return out
     out["channel"] = c.channel
     plan_t = model.plan_time(c.epoch, now_s)
-    out["plan"] = {
-        "epoch": c.epoch, "revision": c.revision, "priority": c.priority, "channel": c.channel,
-        "speed_m_s": c.speed_m_s, "depart_s": round(c.depart_s, 3),
-        "waypoints_enu": [_vec(w) for w in c.waypoints_enu],
-        "plan_t_s": None if plan_t is None else round(plan_t, 3),
-    }
-    if traj is not None and plan_t is not None:
-        out["planned_enu"] = _vec(traj.position_at(plan_t))
+    out["plan"] = {**path.entry, "plan_t_s": None if plan_t is None else round(plan_t, 3)}
+    if plan_t is not None:
+        out["planned_enu"] = _vec(path.position_at(plan_t))
     if state == "lost":
         out["ghost_enu"] = out["planned_enu"] if out["planned_enu"] is not None else (
             _vec(st.position_enu) if st is not None else None)
-        return out
-    if st is not None and traj is not None and state in ("flying", "holding", "arrived"):
-        at_t = model.plan_time(c.epoch, rec.state_at_s)
-        if at_t is not None and (at_t >= traj.depart_s or state != "flying"):
-            where = traj.position_at(at_t)
-            off = (st.position_enu[0] - float(where[0]), st.position_enu[1] - float(where[1]))
-            out["deviation_m"] = round(math.hypot(*off), 2)
+    elif rec.deviation_m is not None:
+        out["deviation_m"] = round(rec.deviation_m, 2)
     return out
 
 
@@ -155,6 +146,16 @@ def closest_pair(uavs: list[dict[str, Any]], safe_distance_m: float) -> dict[str
             "ghost": a[2] or b[2]}
 
 
+def digest_groups(digests: dict[str, str]) -> list[dict[str, Any]]:
+    """The members by the digest they computed, largest group first: one group when they
+    agree, and who disagrees when not (a map per member cost 1 kB per epoch at 20 UAVs)."""
+    groups: dict[str, list[str]] = {}
+    for uav, digest in digests.items():
+        groups.setdefault(digest[:12], []).append(uav)
+    return [{"digest": d, "uavs": sorted(us, key=keys.id_order_key)}
+            for d, us in sorted(groups.items(), key=lambda g: (-len(g[1]), g[0]))]
+
+
 def agreement(rnd: Round, digests: dict[str, str]) -> Agreement:
     """``mismatch`` when two members' digests differ, ``pending`` while some are missing."""
     if len(set(digests.values())) > 1:
@@ -176,8 +177,7 @@ def picture(model: WatchModel, now_s: float, clock: Clock, safe_distance_m: floa
         digests = model.digests.get(epoch, {})
         rounds.append({
             "epoch": epoch, "announcer": rnd.announcer, "members": list(rnd.members),
-            "digests": {u: d[:12] for u, d in sorted(digests.items(),
-                                                    key=lambda kv: keys.id_order_key(kv[0]))},
+            "digests": digest_groups(digests),
             "agreement": agreement(rnd, digests),
             "t_s": round(clock.t_s(rnd.heard_at_s), 3), "estimated": rnd.estimated,
         })

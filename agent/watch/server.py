@@ -5,7 +5,8 @@
 ``GET /api/mission``    the mission's geometry in ENU metres (:mod:`agent.watch.scene`)
 ``GET /api/state``      one snapshot (:mod:`agent.watch.picture`)
 ``GET /api/stream``     Server-Sent Events: one ``data:`` line of that snapshot per frame,
-                        ``rate_hz`` frames a second
+                        ``rate_hz`` frames a second (gzip, flushed per frame, when the
+                        client accepts it)
 ======================  ====================================================================
 
 Read-only: there is no route but these GETs, and nothing in this process can put on the bus.
@@ -26,6 +27,7 @@ import ipaddress
 import json
 import logging
 import time
+import zlib
 from collections.abc import Awaitable, Callable
 from importlib import resources
 from typing import Any, Final
@@ -160,19 +162,33 @@ class WatchApp:
                                             allow_nan=False), content_type="application/json")
 
     async def _stream(self, request: web.Request) -> web.StreamResponse:
-        response = web.StreamResponse(headers={**_HEADERS, "Content-Type": "text/event-stream",
-                                               "X-Accel-Buffering": "no"})
+        gzip = "gzip" in request.headers.get("Accept-Encoding", "")
+        headers = {**_HEADERS, "Content-Type": "text/event-stream", "X-Accel-Buffering": "no"}
+        if gzip:
+            headers["Content-Encoding"] = "gzip"
+        # One gzip stream per client, flushed after every frame: a frame is mostly the one
+        # before it, so 15 kB (20 UAVs) go out as about 1 kB, for 50 us at level 1. Sending
+        # the plain frames was the largest cost in a profile of the watch at 20 UAVs.
+        packer = zlib.compressobj(1, zlib.DEFLATED, 31) if gzip else None
+
+        def pack(text: str) -> bytes:
+            data = text.encode()
+            return data if packer is None else packer.compress(data) + packer.flush(
+                zlib.Z_SYNC_FLUSH)
+
+        response = web.StreamResponse(headers=headers)
         await response.prepare(request)
         self.streams += 1
         seen = 0
         try:
-            await response.write(f"retry: {round(self.frames.period_s * 1000 * 5)}\n\n"
-                                 .encode())
+            await response.write(pack(f"retry: {round(self.frames.period_s * 1000 * 5)}\n\n"))
             while True:
                 seen, text = await self.frames.next_frame(seen)
                 if text is None:
                     break
-                await response.write(f"id: {seen}\ndata: {text}\n\n".encode())
+                await response.write(pack(f"id: {seen}\ndata: {text}\n\n"))
+            if packer is not None:
+                await response.write(packer.flush())
         except ConnectionResetError:
             pass  # the browser went away
         finally:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import math
 import signal
 import time
 from collections.abc import Callable
@@ -83,10 +84,16 @@ async def serve(mission: Mission, bus_config: BusConfig, opts: WatchOptions,
     model = WatchModel(mission.name, opts.speedup)
     clock = Clock(opts.clock_epoch_unix_s, opts.speedup)
     bus_holder: list[Bus] = []
+    observer_holder: list[Observer] = []
+    peers: list[Any] = [None, -math.inf]  # (count, when [monotonic s]): asked once a second
 
     def build() -> dict[str, Any]:
-        peers = len(bus_holder[0].peers()) if bus_holder else None
-        return picture(model, time.time(), clock, mission.scene.safe_distance_m, peers)
+        if observer_holder:
+            observer_holder[0].drain()  # the States since the last frame, then the picture
+        if bus_holder and time.monotonic() - peers[1] >= 1.0:
+            peers[:] = [len(bus_holder[0].peers()), time.monotonic()]
+        return picture(model, time.time(), clock, mission.scene.safe_distance_m,
+                       peers[0] if bus_holder else None)
 
     frames = FrameSource(build, opts.rate_hz)
     app = WatchApp(frames, build, scene_json(mission), loopback_only=loopback_host(opts.host))
@@ -101,6 +108,7 @@ async def serve(mission: Mission, bus_config: BusConfig, opts: WatchOptions,
         async with Bus.open(bus_config) as bus:
             bus_holder.append(bus)
             observer = Observer(bus, mission, model)
+            observer_holder.append(observer)
             try:
                 async with asyncio.TaskGroup() as tg:
                     tasks = [tg.create_task(observer.run(), name="watch-observer")]
@@ -117,6 +125,7 @@ async def serve(mission: Mission, bus_config: BusConfig, opts: WatchOptions,
             except* WatchError as group:  # the TaskGroup wraps what its body raised
                 raise group.exceptions[0] from None
             bus_holder.clear()
+            observer_holder.clear()
     finally:
         for sig in (signal.SIGINT, signal.SIGTERM):
             with suppress(NotImplementedError, RuntimeError):

@@ -234,9 +234,9 @@ function drawPanel(st) {
     cell(tr, r.epoch);
     cell(tr, r.announcer || "(missed)");
     cell(tr, r.members.length ? r.members.length : "-");
-    const n = Object.keys(r.digests).length;
+    const n = r.digests.reduce((sum, g) => sum + g.uavs.length, 0);
     cell(tr, `${r.agreement} (${n}/${r.members.length || n})`, "agreement",
-         { "data-agreement": r.agreement, title: Object.entries(r.digests).map(([u, d]) => `${u} ${d}`).join("\n") });
+         { "data-agreement": r.agreement, title: r.digests.map((g) => `${g.digest}: ${g.uavs.join(" ")}`).join("\n") });
     rrows.push(tr);
   }
   document.querySelector("#rounds tbody").replaceChildren(...rrows);
