@@ -3,6 +3,7 @@ replayed as messages with arrival times, no bus, no clock."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, cast
 
@@ -234,3 +235,21 @@ def test_the_scene_has_the_missions_geometry_in_enu() -> None:
     assert len(scene["geofence"]["polygon_enu"]) == 4
     assert len(scene["target_slots_enu"]) >= 4 and len(scene["fleet"]) == 4
     assert scene["start_area"] == {"center_enu": [0.0, 0.0], "radius_m": 60.0}
+
+
+def test_the_frame_cache_never_shows_a_stale_entry() -> None:
+    m = flying_pair()
+    cache: dict[str, Any] = {}
+    steps: list[Callable[[], None]] = [
+        lambda: m.message(state("uav1", (40.0, 3.0, 30.0), 1), T0 + 5.0),
+        lambda: m.message(AllocationDigest(1, "uav2", "aa" * 32, (("uav2", "bottom"),)), T0 + 5),
+        lambda: m.message(state("uav2", (41.0, 40.0, 30.0), 1, Status.HOLDING), T0 + 5.5),
+        lambda: m.message(commit("uav1", revision=1, y=2.0), T0 + 6.0),
+        lambda: m.token(token("uav2", alive=False), T0 + 6.5),
+        lambda: None,
+    ]
+    for i, step in enumerate(steps):
+        step()
+        now = T0 + 7.0 + i
+        assert picture(m, now, Clock(), 20.0, cache=cache) == picture(m, now, Clock(), 20.0)
+    assert by_id(picture(m, T0 + 20, Clock(), 20.0, cache=cache))["uav2"]["state"] == "lost"

@@ -93,7 +93,7 @@ async def test_the_stream_pushes_shared_frames_at_the_rate() -> None:
                         frames.append(json.loads(line[6:]))
             rate_hz = (len(frames) - 1) / (time.monotonic() - t0)
             assert rate_hz >= 10.0, rate_hz
-            assert app.streams == 2
+            assert app.frames.readers == 2
             # one snapshot per frame, however many streams read it
             assert built[0] <= app.frames.frames + 1
             await app.frames.close()

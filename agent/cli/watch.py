@@ -31,8 +31,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--host", default="127.0.0.1",
                    help="address to serve the page on (default 127.0.0.1: this machine only)")
     p.add_argument("--port", type=int, default=8765, help="TCP port (default 8765; 0: any)")
-    p.add_argument("--rate-hz", type=float, default=10.0,
-                   help="snapshots a second pushed on /api/stream (default 10)")
+    p.add_argument("--rate-hz", type=float, default=8.0,
+                   help="snapshots a second pushed on /api/stream (default 8)")
     p.add_argument("--speedup", type=float, default=1.0,
                    help="mission seconds per wall second, as the swarm's (sim --speedup; "
                         "default 1): plan clocks run that fast")

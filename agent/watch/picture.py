@@ -12,8 +12,8 @@ live view"); keys are only ever added. Per UAV:
 * ``planned_enu``: where the plan puts it now; ``deviation_m``: how far (horizontally, as the
   agent judges its own deviation) its last State was from where the plan put it when the
   State was drained (null while it is not under way on the plan). That includes the State's
-  wait in the ring, up to one frame (0.1 s of wall time at 10 Hz): 1 m at 10 m/s, 5 m in a
-  ``sim --speedup 5``;
+  wait in the ring, up to one frame period (0.125 s of wall time at 8 Hz): 1.25 m at 10 m/s,
+  6 m in a ``sim --speedup 5``;
 * ``ghost_enu``: for a lost UAV, where its plan puts it now (its autopilot flies on with its
   last mission); its last reported position when no plan clock is known.
 
@@ -79,10 +79,9 @@ def _vec(v: Iterable[float], nd: int = 2) -> Vec:
     return [round(float(x), nd) for x in v]
 
 
-def uav_picture(model: WatchModel, rec: UavRecord, now_s: float) -> dict[str, Any]:
-    """One UAV's entry of ``uavs``."""
+def _entry(model: WatchModel, rec: UavRecord, state: str) -> dict[str, Any]:
+    """The parts of a UAV's entry that change only with its record (and its channel)."""
     st = rec.state
-    state = display_state(rec)
     out: dict[str, Any] = {
         "id": rec.uav,
         "state": state,
@@ -95,31 +94,50 @@ def uav_picture(model: WatchModel, rec: UavRecord, now_s: float) -> dict[str, An
         "announcer": st.epoch_announcer if st is not None else None,
         "battery_fraction": round(st.battery_fraction, 3) if st is not None else None,
         "vehicle_link_up": st.vehicle_link_up if st is not None else None,
-        "age_s": round(now_s - rec.state_at_s, 3) if st is not None else None,
-        "channel": "",
+        "age_s": None,
+        "channel": model.allocation.get(st.epoch, {}).get(rec.uav, "") if st is not None
+        else "",
         "plan": None,
         "planned_enu": None,
         "deviation_m": None,
         "ghost_enu": None,
     }
+    if rec.commit is not None and rec.path is not None:
+        out["channel"] = rec.commit.channel
+        if state != "lost" and rec.deviation_m is not None:
+            out["deviation_m"] = round(rec.deviation_m, 2)
+    return out
+
+
+def uav_picture(model: WatchModel, rec: UavRecord, now_s: float,
+                cache: dict[str, tuple[UavRecord, str, dict[str, Any]]] | None = None,
+                ) -> dict[str, Any]:
+    """One UAV's entry of ``uavs``; ``cache`` keeps what did not change since the last frame
+    (most of it: a State comes every other frame)."""
+    state = display_state(rec)
+    hit = cache.get(rec.uav) if cache is not None else None
+    if hit is not None and hit[0] is rec and hit[1] == state:
+        out = dict(hit[2])
+    else:
+        base = _entry(model, rec, state)
+        if cache is not None:
+            cache[rec.uav] = (rec, state, base)
+        out = dict(base)
+    st = rec.state
     if st is not None:
-        alloc = model.allocation.get(st.epoch, {})
-        out["channel"] = alloc.get(rec.uav, "")
+        out["age_s"] = round(now_s - rec.state_at_s, 3)
     c, path = rec.commit, rec.path
     if c is None or path is None:
         if state == "lost" and st is not None:
-            out["ghost_enu"] = _vec(st.position_enu)
+            out["ghost_enu"] = out["position_enu"]
         return out
-    out["channel"] = c.channel
     plan_t = model.plan_time(c.epoch, now_s)
     out["plan"] = {**path.entry, "plan_t_s": None if plan_t is None else round(plan_t, 3)}
     if plan_t is not None:
         out["planned_enu"] = _vec(path.position_at(plan_t))
     if state == "lost":
-        out["ghost_enu"] = out["planned_enu"] if out["planned_enu"] is not None else (
-            _vec(st.position_enu) if st is not None else None)
-    elif rec.deviation_m is not None:
-        out["deviation_m"] = round(rec.deviation_m, 2)
+        out["ghost_enu"] = out["planned_enu"] if out["planned_enu"] is not None else \
+            out["position_enu"]
     return out
 
 
@@ -166,10 +184,12 @@ def agreement(rnd: Round, digests: dict[str, str]) -> Agreement:
 
 
 def picture(model: WatchModel, now_s: float, clock: Clock, safe_distance_m: float,
-            bus_peers: int | None = None) -> dict[str, Any]:
-    """The whole snapshot at wall instant ``now_s``."""
+            bus_peers: int | None = None,
+            cache: dict[str, tuple[UavRecord, str, dict[str, Any]]] | None = None,
+            ) -> dict[str, Any]:
+    """The whole snapshot at wall instant ``now_s`` (``cache``: see :func:`uav_picture`)."""
     recs = sorted(model.uavs.values(), key=lambda r: keys.id_order_key(r.uav))
-    uavs = [uav_picture(model, r, now_s) for r in recs]
+    uavs = [uav_picture(model, r, now_s, cache) for r in recs]
     cur = model.current
     rounds = []
     for epoch in sorted(model.rounds)[-ROUNDS_SHOWN:]:

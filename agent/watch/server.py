@@ -16,7 +16,7 @@ through the operator's browser by DNS rebinding); the page loads nothing from el
 (``Content-Security-Policy: default-src 'self'``).
 
 Frames are built once per period by one task and shared by every stream, so a second browser
-costs a write, not a snapshot.
+costs a write, not a snapshot; with no stream open none is built at all.
 """
 
 from __future__ import annotations
@@ -70,20 +70,27 @@ def _host_of(header: str) -> str:
 
 
 class FrameSource:
-    """The latest snapshot as JSON text, rebuilt every ``1 / rate_hz`` by :meth:`run`."""
+    """The latest snapshot as JSON text, rebuilt every ``1 / rate_hz`` by :meth:`run` while a
+    stream reads it; otherwise ``idle()`` is called at that rate instead (the observer keeps
+    its States' ring drained, for nothing but the cost of decoding)."""
 
-    def __init__(self, build: Callable[[], dict[str, Any]], rate_hz: float) -> None:
+    def __init__(self, build: Callable[[], dict[str, Any]], rate_hz: float,
+                 idle: Callable[[], None] | None = None) -> None:
         if not rate_hz > 0:
             raise ValueError(f"rate_hz must be > 0, got {rate_hz}")
         self._build = build
+        self._idle = idle
         self.period_s = 1.0 / rate_hz
         self.text = ""
         self.frames = 0
+        self.readers = 0
+        """Streams reading the frames now."""
         self.closed = False
         self._new = asyncio.Condition()
 
     def render(self) -> str:
-        return json.dumps(self._build(), separators=(",", ":"), allow_nan=False)
+        return json.dumps(self._build(), separators=(",", ":"), allow_nan=False,
+                          check_circular=False)
 
     async def next_frame(self, after: int) -> tuple[int, str | None]:
         """The first frame after frame number ``after``: (its number, its text); text None
@@ -102,6 +109,11 @@ class FrameSource:
         """Rebuild at the rate until cancelled; a frame is never late by more than a period."""
         next_s = time.monotonic()
         while True:
+            if self.readers == 0 and self._idle is not None:
+                self._idle()
+                next_s = max(next_s + self.period_s, time.monotonic())
+                await asyncio.sleep(next_s - time.monotonic())
+                continue
             text = self.render()
             async with self._new:
                 self.text = text
@@ -120,8 +132,6 @@ class WatchApp:
         self._build = build
         self._scene = json.dumps(scene, separators=(",", ":"))
         self._loopback_only = loopback_only
-        self.streams = 0
-        """Push streams open now."""
         self.app = web.Application(middlewares=[self._guard])
         self.app.router.add_get("/", self._index)
         self.app.router.add_get("/static/{name}", self._static)
@@ -178,7 +188,7 @@ class WatchApp:
 
         response = web.StreamResponse(headers=headers)
         await response.prepare(request)
-        self.streams += 1
+        self.frames.readers += 1
         seen = 0
         try:
             await response.write(pack(f"retry: {round(self.frames.period_s * 1000 * 5)}\n\n"))
@@ -192,7 +202,7 @@ class WatchApp:
         except ConnectionResetError:
             pass  # the browser went away
         finally:
-            self.streams -= 1
+            self.frames.readers -= 1
         with contextlib.suppress(ConnectionResetError, RuntimeError):
             await response.write_eof()
         return response

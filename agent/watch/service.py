@@ -47,7 +47,7 @@ class WatchOptions:
     """Address to bind; loopback unless the operator says otherwise."""
     port: int = DEFAULT_PORT
     """TCP port; 0 lets the OS choose (``ready`` is told which)."""
-    rate_hz: float = 10.0
+    rate_hz: float = 8.0
     """Frames a second on ``/api/stream``."""
     speedup: float = 1.0
     """Mission seconds per wall second (``sim --speedup``): the plan clocks run that fast."""
@@ -86,6 +86,7 @@ async def serve(mission: Mission, bus_config: BusConfig, opts: WatchOptions,
     bus_holder: list[Bus] = []
     observer_holder: list[Observer] = []
     peers: list[Any] = [None, -math.inf]  # (count, when [monotonic s]): asked once a second
+    entries: dict[str, Any] = {}  # the UAV entries of the last frame (picture.uav_picture)
 
     def build() -> dict[str, Any]:
         if observer_holder:
@@ -93,9 +94,13 @@ async def serve(mission: Mission, bus_config: BusConfig, opts: WatchOptions,
         if bus_holder and time.monotonic() - peers[1] >= 1.0:
             peers[:] = [len(bus_holder[0].peers()), time.monotonic()]
         return picture(model, time.time(), clock, mission.scene.safe_distance_m,
-                       peers[0] if bus_holder else None)
+                       peers[0] if bus_holder else None, entries)
 
-    frames = FrameSource(build, opts.rate_hz)
+    def idle() -> None:
+        if observer_holder:
+            observer_holder[0].drain()
+
+    frames = FrameSource(build, opts.rate_hz, idle)
     app = WatchApp(frames, build, scene_json(mission), loopback_only=loopback_host(opts.host))
     runner = web.AppRunner(app.app, handle_signals=False, access_log=None,
                            shutdown_timeout=opts.shutdown_timeout_s)
