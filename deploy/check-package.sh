@@ -28,7 +28,9 @@ need = {"deploy/swarmplan.service", "deploy/agent.env", "deploy/README.md",
         "deploy/restart-backoff.conf", "deploy/zenoh/peer-explicit.json5",
         "deploy/zenoh/router.json5", "deploy/zenoh/agent-via-router.json5",
         "deploy/zenoh/peer-tls.json5", "deploy/tls-credentials.conf",
-        "agent/cli/main.py", "agent/runtime/sdnotify.py", "planners/scene.py"}
+        "agent/cli/main.py", "agent/runtime/sdnotify.py", "planners/scene.py",
+        "agent/watch/static/index.html", "agent/watch/static/watch.js",
+        "agent/watch/static/watch.css"}
 missing = need - names
 stray = sorted(n for n in names if n.startswith("tests/"))
 if missing or stray:

@@ -127,7 +127,8 @@ def test_every_command_is_documented_and_every_documented_option_exists() -> Non
         assert f"swarmplan {name}" in text, f"README does not mention `swarmplan {name}`"
     parsers = sub_parsers()
     for command, heading in (("sim", "The local swarm: `swarmplan sim`"),
-                             ("plan", "`swarmplan plan`: see what the swarm will do")):
+                             ("plan", "`swarmplan plan`: see what the swarm will do"),
+                             ("watch", "The live view: `swarmplan watch`")):
         documented = set(re.findall(r"`(--[a-z0-9-]+)", section(text, heading)))
         known = {s for a in parsers[command]._actions for s in a.option_strings}
         assert documented, f"no options documented for {command}"
