@@ -79,7 +79,7 @@ class PlannerParams:
     v^2 / (2 a) = 16.7 m at 10 m/s and 3 m/s^2, plus its acceptance radius; a last waypoint
     4 m before the target left a vehicle 12 m past it, 17.9 m from its neighbour's slot [m]."""
 
-    max_wait_s: float = 30.0
+    max_wait_s: float = 120.0
     """A UAV that hovers at its start may wait there up to this long for peers to pass first,
     instead of detouring round them (``plan_own``'s ``may_wait``); 0: never waits [s]."""
 

@@ -41,7 +41,7 @@ import numpy as np
 
 from planners.cornering import turn_excess_m
 from planners.cost import CostModel
-from planners.fleet import DEPARTURE_HOLD_S, priority_order, uav_seed
+from planners.fleet import priority_order, uav_seed
 from planners.geometry import (
     FloatArray,
     min_distance_timed_batch,
@@ -507,9 +507,9 @@ def plan_fleet(
         task = by_id[uid]
         channel = scene.channel(allocation[uid]) if uid in allocation else None
         # The lower-priority UAVs still hover at their starts, as in the swarm's departure:
-        # they leave only after this one has planned (agent.protocol.departure).
-        waiting = [_parked(by_id[u], scene, until_s=task.depart_s + DEPARTURE_HOLD_S)
-                   for u in order[k + 1:]]
+        # they leave only after this one has planned, and may wait there for long
+        # (agent.protocol.departure), so the plans keep clear of their starts.
+        waiting = [_parked(by_id[u], scene) for u in order[k + 1:]]
         res = plan_own(scene, task, channel, [*committed, *waiting], params,
                        uav_seed(seed, uid), may_wait=True)
         results[uid] = res

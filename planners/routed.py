@@ -36,7 +36,8 @@ def route_plan(scene: Scene, task: UavTask, channel: Channel | None,
         return None
     clearance = scene.safe_distance_m + params.separation_margin_m
     width = params.lane_width_m if params.lane_width_m is not None else clearance
-    parked = _parked_circles(task, others, clearance)
+    still = scene.safe_distance_m + 0.5 * params.separation_margin_m
+    parked = _parked_circles(task, others, still)
     for lane in range(params.lanes + 1):
         threats = lane_circles(scene, channel, params.threat_margin_m, lane, width)
         xy = _route_round(task, channel, threats, parked, params.route_turn_deg)
@@ -46,8 +47,7 @@ def route_plan(scene: Scene, task: UavTask, channel: Channel | None,
         # a peer that never moves has no tracking error: half the margin covers the own
         delay = first_clear_delay(traj, others, clearance,
                                   params.max_wait_s if may_wait else 0.0, params.wait_step_s,
-                                  still_clearance_m=scene.safe_distance_m
-                                  + 0.5 * params.separation_margin_m)
+                                  still_clearance_m=still)
         if delay is None:
             continue
         plan = replace(traj, depart_s=traj.depart_s + delay) if delay > 0.0 else traj
@@ -96,8 +96,8 @@ def _route_round(task: UavTask, channel: Channel | None, threats: Circles, parke
 
 def _parked_circles(task: UavTask, others: Sequence[Trajectory], clearance_m: float) -> Circles:
     """Where the peers end (they hold there for good) and where peers hover, as circles the
-    route goes round, but those that hold the own start or target: no route avoids them (a
-    wait may)."""
+    route goes round (``clearance_m``: they stand still, so d_s plus half the margin), but
+    those that hold the own start or target: no route avoids them (a wait may)."""
     ends = [(float(o.waypoints[-1, 0]), float(o.waypoints[-1, 1])) for o in others
             if o.uav_id != task.uav_id and (math.isinf(o.until_s) or o.length_m < 1e-6)]
     keep = [e for e in ends if math.dist(e, task.start) > clearance_m

@@ -136,17 +136,25 @@ class Trajectory:
     """As an obstacle it exists only up to this time [s] (inf: always). Separation checks
     against it ignore every later instant; it does not change where it is before."""
 
+    _along_m: NDArray[np.float64] = field(init=False, repr=False, compare=False)
+    """Distance along the path at each waypoint [m], computed once: checks ask for the times
+    of the same trajectory many thousand times in a round."""
+
     def __post_init__(self) -> None:
         object.__setattr__(self, "waypoints", _frozen_array(self.waypoints, 3))
         if not self.speed_m_s > 0.0:
             raise ValueError(f"speed_m_s must be > 0, got {self.speed_m_s}")
         if math.isnan(self.until_s) or self.until_s == -math.inf:
             raise ValueError(f"until_s must be a time or inf, got {self.until_s}")
+        seg = np.sqrt(np.square(self.waypoints[1:] - self.waypoints[:-1]).sum(axis=1))
+        along = np.concatenate(([0.0], np.cumsum(seg)))
+        along.setflags(write=False)
+        object.__setattr__(self, "_along_m", along)
 
     @property
     def length_m(self) -> float:
         """Path length along the polyline [m]."""
-        return float(np.linalg.norm(np.diff(self.waypoints, axis=0), axis=1).sum())
+        return float(self._along_m[-1])
 
     @property
     def arrive_s(self) -> float:
@@ -155,8 +163,7 @@ class Trajectory:
 
     def times(self) -> NDArray[np.float64]:
         """The time [s] at which each waypoint is reached."""
-        seg = np.linalg.norm(np.diff(self.waypoints, axis=0), axis=1)
-        return self.depart_s + np.concatenate(([0.0], np.cumsum(seg))) / self.speed_m_s
+        return self.depart_s + self._along_m / self.speed_m_s
 
     def position_at(self, t_s: float) -> NDArray[np.float64]:
         """ENU position [m] at time ``t_s``: start before departure, target after arrival."""

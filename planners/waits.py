@@ -10,15 +10,24 @@ samples and m peers: a few milliseconds for 20 peers and 60 delays.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
+from numpy.typing import NDArray
 
-from planners.geometry import FloatArray, min_distance_timed_batch, polylines_distance
+from planners.geometry import (
+    FloatArray,
+    min_distance_timed_batch,
+    point_segment_distance,
+    segment_segment_distance,
+)
 from planners.safety import stack_trajectories
 from planners.scene import Trajectory
 
-__all__ = ["clear_delays", "first_clear_delay", "near_in_space", "sample_positions"]
+__all__ = ["clear_delays", "first_clear_delay", "near_in_space", "sample_positions",
+           "split_at_rest"]
 
 
 def sample_positions(traj: Trajectory, grid_s: FloatArray) -> FloatArray:
@@ -27,78 +36,178 @@ def sample_positions(traj: Trajectory, grid_s: FloatArray) -> FloatArray:
     return np.stack([np.interp(grid_s, times, points[:, k]) for k in range(3)], axis=1)
 
 
-def clearances(others: Sequence[Trajectory], clearance_m: float,
-               still_clearance_m: float | None) -> FloatArray:
-    """Per peer the distance to keep: ``still_clearance_m`` from one that never moves (a
-    hover or a parked UAV has no tracking error to cover), ``clearance_m`` from the rest."""
+def split_at_rest(others: Sequence[Trajectory], clearance_m: float,
+                  still_clearance_m: float | None) -> tuple[list[Trajectory], FloatArray]:
+    """The peers as obstacles with the distance to keep from each: a UAV at rest (hovering, or
+    parked at its slot after arrival) has no tracking error to cover, so ``still_clearance_m``
+    does; while it flies, ``clearance_m``. A flying peer becomes its flight up to its arrival
+    and its parking point from then on (held there for all time, on the safe side)."""
     still = clearance_m if still_clearance_m is None else still_clearance_m
-    return np.array([still if o.length_m < 1e-6 else clearance_m for o in others])
+    out: list[Trajectory] = []
+    need: list[float] = []
+    for o in others:
+        if o.length_m < 1e-6 or still >= clearance_m:
+            out.append(o)
+            need.append(still if o.length_m < 1e-6 else clearance_m)
+            continue
+        out.append(replace(o, until_s=min(o.until_s, o.arrive_s)))
+        need.append(clearance_m)
+        if math.isinf(o.until_s) or o.until_s > o.arrive_s:
+            end = np.repeat(o.waypoints[-1:], 2, axis=0)
+            out.append(Trajectory(o.uav_id, end, speed_m_s=o.speed_m_s, depart_s=o.arrive_s,
+                                  until_s=o.until_s))
+            need.append(still)
+    return out, np.array(need)
 
 
 def clear_delays(traj: Trajectory, others: Sequence[Trajectory], clearance_m: float,
                  max_delay_s: float, step_s: float = 0.5,
                  start_s: float = 0.0,
-                 still_clearance_m: float | None = None) -> tuple[FloatArray, FloatArray]:
-    """The delays ``start_s, start_s + step, ..., max_delay_s`` [s] and, per delay, how much
-    of its clearance [m] ``traj`` (leaving that much later) keeps at worst, sampled, from any
-    peer, plus ``clearance_m``, capped at ``clearance_m`` (so ``>= clearance_m`` means clear;
-    see :func:`clearances`)."""
+                 still_clearance_m: float | None = None) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """The delays ``start_s, start_s + step, ..., max_delay_s`` [s] and, per delay, whether
+    ``traj`` leaving that much later keeps its clearance from every peer at every sampled
+    instant (``clearance_m`` while both fly, ``still_clearance_m`` while either stands
+    still: see :func:`split_at_rest`)."""
     delays = np.arange(start_s, max_delay_s + 1e-9, step_s)
-    peers = [o for o in others if o.uav_id != traj.uav_id]
+    peers, need = split_at_rest([o for o in others if o.uav_id != traj.uav_id], clearance_m,
+                                still_clearance_m)
     if not peers:
-        return delays, np.full(len(delays), clearance_m)
+        return delays, np.ones(len(delays), dtype=bool)
+    still = clearance_m if still_clearance_m is None else still_clearance_m
     end = max(traj.arrive_s + max_delay_s,
               max(min(o.arrive_s, o.until_s) for o in peers)) + step_s
     grid = np.arange(traj.depart_s, end + step_s, step_s)
     own = sample_positions(traj, grid)  # (G, 3), unshifted
     theirs = np.stack([sample_positions(o, grid) for o in peers], axis=1)  # (G, m, 3)
     alive = np.stack([grid <= o.until_s for o in peers], axis=1)  # (G, m)
+    # Only where a peer is near the own path at all can a delay matter: a sparse set of
+    # (instant, peer) pairs, each then tried against every delay.
+    gi, mi = np.nonzero(alive & _near_path(traj, peers, need, grid, step_s))
+    path, _ = traj.timed()
+    at = theirs[gi, mi]  # (s, 3), then only the samples themselves near the own path
+    close = point_segment_distance(at[:, None, :], path[None, :-1], path[None, 1:]).min(axis=1)
+    keep = close < need[mi] + step_s * traj.speed_m_s
+    gi, mi, at = gi[keep], mi[keep], at[keep]
+    if len(gi) == 0:
+        return delays, np.ones(len(delays), dtype=bool)
     shift = np.rint(delays / step_s).astype(int)
-    idx = np.clip(np.arange(len(grid))[None, :] - shift[:, None], 0, len(grid) - 1)
-    moved = own[idx]  # (W, G, 3): leaving ``delay`` later, hovering at the start before
-    d = np.linalg.norm(moved[:, :, None, :] - theirs[None], axis=-1)  # (W, G, m)
-    need = clearances(peers, clearance_m, still_clearance_m)
-    d = np.where(alive[None], d - need[None, None, :], np.inf)
-    return delays, np.minimum(d.min(axis=(1, 2)) + clearance_m, clearance_m)
+    raw = gi[None, :] - shift[:, None]  # (W, s)
+    # float32 and squared: the sampled screen only has to be right to well under a metre
+    moved = own.astype(np.float32)[np.clip(raw, 0, len(grid) - 1)]  # (W, s, 3): hovering first
+    # while the own UAV hovers at its start or is parked at its slot it has no tracking error
+    at_rest = (raw <= 0) | (grid[gi][None, :] - delays[:, None] >= traj.arrive_s)
+    needs = np.where(at_rest, still, need[mi][None, :]).astype(np.float32)
+    moved -= at.astype(np.float32)[None]
+    d2 = np.einsum("wsk,wsk->ws", moved, moved)
+    return delays, np.all(d2 >= needs * needs, axis=1)
 
 
 def near_in_space(traj: Trajectory, others: Sequence[Trajectory],
                   clearance_m: float) -> list[Trajectory]:
     """The peers whose paths come within ``clearance_m`` of ``traj``'s path anywhere (when
     does not count): the others are clear of it whenever it leaves."""
-    points, _ = traj.timed()
-    return [o for o in others if o.uav_id != traj.uav_id
-            and polylines_distance(points, o.timed()[0]) < clearance_m]
+    peers = [o for o in others if o.uav_id != traj.uav_id]
+    if not peers:
+        return []
+    own = _segments(traj.timed()[0])
+    segs = [_segments(o.timed()[0]) for o in peers]
+    theirs = np.concatenate(segs)  # (S, 2, 2): every peer's segments, one after the other
+    d = segment_segment_distance(own[:, None, 0], own[:, None, 1], theirs[None, :, 0],
+                                 theirs[None, :, 1]).min(axis=0)  # (S,)
+    first = np.cumsum([0] + [len(g) for g in segs[:-1]])
+    closest = np.minimum.reduceat(d, first)
+    return [o for o, c in zip(peers, closest, strict=True) if c < clearance_m]
+
+
+def _near_path(traj: Trajectory, peers: Sequence[Trajectory], need: FloatArray,
+               grid: FloatArray, step_s: float) -> NDArray[np.bool_]:
+    """``(G, m)``: at which grid instants each peer is on a stretch of its path that comes
+    within its ``need`` of the own path (a step either side, for the sampling), holds at the
+    ends included."""
+    own = _segments(traj.timed()[0])
+    timed = [o.timed() for o in peers]
+    segs = [_segments(points) for points, _ in timed]
+    every = np.concatenate(segs)
+    d = segment_segment_distance(own[:, None, 0], own[:, None, 1], every[None, :, 0],
+                                 every[None, :, 1]).min(axis=0)  # (S,)
+    first = np.cumsum([0] + [len(g) for g in segs[:-1]])
+    mask = np.zeros((len(grid), len(peers)), dtype=bool)
+    for j, ((_, times), k0) in enumerate(zip(timed, first, strict=True)):
+        near = d[k0:k0 + len(segs[j])] < need[j]
+        if not near.any():
+            continue
+        spans = [(times[i], times[i + 1]) for i in np.nonzero(near)[0]]
+        if near[0]:
+            spans.append((-np.inf, times[0]))
+        if near[-1]:
+            spans.append((times[-1], np.inf))
+        for lo, hi in spans:
+            mask[:, j] |= (grid >= lo - step_s) & (grid <= hi + step_s)
+    return mask
+
+
+def _segments(points: FloatArray) -> FloatArray:
+    """The horizontal segments of a polyline, ``(k - 1, 2, 2)``; a point is one of length 0."""
+    p = points[:, :2] if len(points) >= 2 else np.vstack((points[:, :2], points[:, :2]))
+    return np.stack((p[:-1], p[1:]), axis=1)
 
 
 def first_clear_delay(traj: Trajectory, others: Sequence[Trajectory], clearance_m: float,
                       max_delay_s: float, step_s: float = 0.5,
-                      chunk: int = 16, still_clearance_m: float | None = None) -> float | None:
+                      still_clearance_m: float | None = None) -> float | None:
     """The smallest delay [s] after which ``traj`` keeps ``clearance_m`` from every peer at
     every instant (sampled, then the exact distance confirms it); None if none up to
-    ``max_delay_s`` does. No delay is tried first exactly (the common case), then the delays
-    in chunks of ``chunk``. A peer that never moves needs only ``still_clearance_m``
-    (:func:`clearances`)."""
-    peers = near_in_space(traj, others, clearance_m)
-    if not peers:
+    ``max_delay_s`` does. No delay is tried first exactly (the common case), then the steps on
+    the sampled grid in growing chunks (16, 64, 256 delays). While either UAV stands still (a hover,
+    a parked one) only ``still_clearance_m`` is needed (:func:`split_at_rest`)."""
+    near = near_in_space(traj, others, clearance_m)
+    if not near:
         return 0.0
+    peers, need = split_at_rest(near, clearance_m, still_clearance_m)
+    still = clearance_m if still_clearance_m is None else still_clearance_m
+
     stacked = stack_trajectories(peers)
-    need = clearances(peers, clearance_m, still_clearance_m)
     points, times = traj.timed()
 
     def exact_ok(delay_s: float) -> bool:
+        # full clearance all the time is the common, cheap answer; else the windows in turn
         d = min_distance_timed_batch(points[None], (times + delay_s)[None], stacked)[0]
-        return bool(np.all(d >= need - 1e-6))
+        return bool(np.all(d >= need - 1e-6)) or _exact_clear(
+            replace(traj, depart_s=traj.depart_s + delay_s), peers, need, still)
 
     if exact_ok(0.0):
         return 0.0
-    first = step_s
+    first, count = step_s, 16  # short waits are the common case: small chunks first, growing
     while first <= max_delay_s + 1e-9:
-        last = min(max_delay_s, first + (chunk - 1) * step_s)
-        delays, reach = clear_delays(traj, peers, clearance_m, last, step_s, start_s=first,
+        last = min(max_delay_s, first + (count - 1) * step_s)
+        delays, clear = clear_delays(traj, near, clearance_m, last, step_s, start_s=first,
                                      still_clearance_m=still_clearance_m)
-        for k in np.nonzero(reach >= clearance_m - 1e-9)[0]:
+        for k in np.nonzero(clear)[0]:
             if exact_ok(float(delays[k])):
                 return float(delays[k])
-        first = last + step_s
+        first, count = last + step_s, 4 * count
     return None
+
+
+def _exact_clear(traj: Trajectory, peers: Sequence[Trajectory], need: FloatArray,
+                 still_m: float) -> bool:
+    """Whether ``traj`` keeps ``need`` from each peer piece while it flies and ``still_m``
+    while it hovers at its start or stands at its end (no own tracking error then): the
+    exact distance over each of the three windows."""
+    t0, t1 = traj.depart_s, traj.arrive_s
+    points, times = traj.timed()
+    start, end = points[:1], points[-1:]
+    checks = [(np.vstack((start, start))[None], np.array([[t0 - 1.0, t0]]),
+               [replace(o, until_s=min(o.until_s, t0)) for o in peers],
+               np.full(len(peers), still_m))]
+    alive = [k for k, o in enumerate(peers) if o.until_s > t0]
+    if alive:
+        checks.append((points[None], times[None],
+                       [replace(peers[k].clip_from(t0), until_s=min(peers[k].until_s, t1))
+                        for k in alive], need[alive]))
+    parked = [o.clip_from(t1) for o in peers if o.until_s > t1]
+    if parked:
+        checks.append((np.vstack((end, end))[None], np.array([[t1, t1 + 1.0]]), parked,
+                       np.full(len(parked), still_m)))
+    return all(bool(np.all(min_distance_timed_batch(p, t, stack_trajectories(o))[0]
+                           >= n - 1e-6)) for p, t, o, n in checks)

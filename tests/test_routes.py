@@ -107,6 +107,37 @@ def test_the_first_clear_delay_lets_a_crossing_peer_pass_first() -> None:
     assert first_clear_delay(own, [parked], 30.0, 30.0, 0.5) is None  # no wait helps
 
 
+def test_a_peer_passing_the_hovering_own_uav_needs_only_the_still_clearance() -> None:
+    # The own UAV hovers at (0, 0) until it leaves at t = 60 s; a peer flies by 27 m north of
+    # it at t = 10 s: more than d_s + M/2 (25 m) from a UAV standing still, less than d_s + M.
+    own = _traj("me", [(0.0, 0.0), (0.0, -400.0)], depart_s=60.0)
+    peer = _traj("p", [(-100.0, 27.0), (100.0, 27.0)])
+    assert first_clear_delay(own, [peer], 30.0, 30.0, 0.5) is None  # full clearance: no wait helps
+    assert first_clear_delay(own, [peer], 30.0, 30.0, 0.5, still_clearance_m=25.0) == 0.0
+    # the same pass while both fly needs the full clearance: the own UAV has to wait
+    crossing = _traj("me", [(0.0, 100.0), (0.0, -400.0)])
+    delay = first_clear_delay(crossing, [peer], 30.0, 60.0, 0.5, still_clearance_m=25.0)
+    assert delay is not None and delay > 0.0
+
+
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(gap=st.floats(25.5, 29.5), ahead=st.floats(0.0, 60.0))
+def test_a_parked_peer_counts_with_the_still_clearance_and_its_flight_with_the_full(
+        gap: float, ahead: float) -> None:
+    # A peer flies along the own target's row, leaving ``ahead`` s after the own UAV, and
+    # parks ``gap`` m beside the own target: parked it needs 25 m, flying 30 m (exact check).
+    peer = _traj("p", [(0.0, gap), (400.0, gap)], depart_s=ahead)
+    own = _traj("me", [(0.0, -40.0), (400.0, 0.0)])
+    delay = first_clear_delay(own, [peer], 30.0, 120.0, 0.5, still_clearance_m=25.0)
+    assert delay is not None
+    waited = Trajectory("me", own.waypoints, speed_m_s=10.0, depart_s=delay)
+    # an independent, dense check: 30 m while both fly, 25 m while either stands still
+    for t in np.arange(0.0, max(waited.arrive_s, peer.arrive_s) + 1.0, 0.05):
+        both_fly = (waited.depart_s < t < waited.arrive_s) and (peer.depart_s < t < peer.arrive_s)
+        gap_now = float(np.linalg.norm(waited.position_at(t) - peer.position_at(t)))
+        assert gap_now >= (30.0 if both_fly else 25.0) - 1e-3, t
+
+
 def test_a_route_through_the_top_gate_passes_the_threat_on_its_north() -> None:
     circles = Circles.of([(700.0, 0.0)], [205.0])
     top = Channel("top", ((700.0, 200.0), (700.0, 500.0)))
