@@ -19,7 +19,7 @@ threats:                                                # keep-out circles
 # 1.5 radii outward (300 m), across the direction of travel.
 
 start_area: {center: [0.0, 0.0], radius_m: 120.0}       # every fleet start lies inside
-target_area: {center: [1400.0, 0.0], radius_m: 120.0}   # target slots, 2.25 d_s apart (1.5 if they do not fit)
+target_area: {center: [1400.0, 0.0], radius_m: 140.0}   # target slots 2 (d_s + margin/2) + 2 m apart (1.5 d_s if they do not fit)
 
 geofence:                                               # polygon [m], altitude band [m]
   polygon: [[-250.0, -650.0], [1650.0, -650.0], [1650.0, 650.0], [-250.0, 650.0]]

@@ -26,7 +26,7 @@ channels:
   - {name: bottom, gate: [[700.0, -450.0], [700.0, -700.0]], value: 1.0, threat: sam-south}
 
 start_area: {center: [0.0, 0.0], radius_m: 80.0}        # every fleet start lies inside
-target_area: {center: [1500.0, 0.0], radius_m: 80.0}    # target slots, 2.25 d_s apart (1.5 if they do not fit)
+target_area: {center: [1500.0, 0.0], radius_m: 80.0}    # target slots 2 (d_s + margin/2) + 2 m apart (1.5 d_s if they do not fit)
 
 geofence:                                               # polygon [m], altitude band [m]
   polygon: [[-150.0, -800.0], [1650.0, -800.0], [1650.0, 800.0], [-150.0, 800.0]]

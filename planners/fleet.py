@@ -38,10 +38,11 @@ from planners.scene import Channel, Point2
 
 __all__ = [
     "DEPARTURE_HOLD_S",
+    "SLOT_GAP_SLACK_M",
     "SLOT_SPACING_FACTOR",
-    "WIDE_SLOT_SPACING_FACTOR",
     "allocation_digest",
     "assign_targets",
+    "passable_pitch_m",
     "priority_order",
     "target_slots",
     "uav_seed",
@@ -52,11 +53,18 @@ SLOT_SPACING_FACTOR = 1.5
 at their slots leave no legal approach to the slots between them (measured with the paper
 scene: 4 UAVs, 2 of 3 seeds infeasible at 1.0 d_s, all feasible from 1.25 d_s)."""
 
-WIDE_SLOT_SPACING_FACTOR = 2.25
-"""Slot pitch used when the target area holds the fleet at it: a UAV then passes between two
-parked neighbours at more than d_s plus the planning margin (22.5 m at d_s 20 m). At 1.5 d_s a
-slot behind two parked ones is reachable only round them (20 UAVs planned offline: 19 of 20
-feasible, paths up to 1750 m; at 2.25 d_s all 20, up to 1601 m)."""
+SLOT_GAP_SLACK_M = 2.0
+"""Room beyond the clearance when passing between two parked UAVs [m] (1 m each side)."""
+
+
+def passable_pitch_m(safe_distance_m: float, separation_margin_m: float) -> float:
+    """The slot pitch at which a UAV can pass between two parked neighbours keeping d_s plus
+    half the planning margin from each (a parked UAV has no tracking error: half the margin
+    is the own): ``2 (d_s + M / 2)`` plus :data:`SLOT_GAP_SLACK_M`. Every slot is then
+    reachable whichever of its neighbours are parked already. The former 2.25 d_s (45 m at
+    d_s 20 m) passed between two parked UAVs at 22.5 m, under the 25 m needed once the margin
+    is 10 m: at 50 UAVs an inner slot walled in by parked neighbours had no approach."""
+    return 2.0 * (safe_distance_m + 0.5 * separation_margin_m) + SLOT_GAP_SLACK_M
 
 _DIGITS = re.compile(r"(\d+)")
 _MAX_SLOTS = 100_000

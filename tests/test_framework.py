@@ -72,3 +72,33 @@ def test_solve_paper_two_uavs_feasible_separated_and_deterministic() -> None:
 def test_solve_rejects_too_few_slots() -> None:
     with pytest.raises(ValueError, match="target slots"):
         solve(SCENE, STARTS, [(1400.0, 0.0)], AllocationParams(), FAST)
+
+
+@pytest.mark.parametrize("name", ["paper-4uav", "three-threats", "swarm-20", "swarm-50"])
+def test_shipped_fleets_fly_near_their_own_shortest_paths(name: str) -> None:
+    """Issue 18's bar: every UAV feasible, none over 1.05 times its own shortest path L* (round
+    the threats through its channel to its slot), the fleet within 1.01 of the sum of L*.
+    swarm-50 was the regression: a slot walled in by parked neighbours (2.25 d_s pitch), and a
+    hovering UAV held to the full margin from peers passing it."""
+    from pathlib import Path
+
+    from agent.mission.config import load_mission
+    from planners.routes import route_through
+    from planners.visibility import Circles
+
+    mission = load_mission(Path(__file__).parent.parent / "mission_configs" / f"{name}.yaml")
+    starts = mission.starts()
+    plan = solve(mission.scene, starts, mission.target_slots, mission.allocation,
+                 mission.planner)
+    threats = mission.scene.threats
+    circles = Circles.of([t.center for t in threats], [t.radius_m for t in threats])
+    flown = shortest = 0.0
+    for uid, result in plan.results.items():
+        assert result.feasible and result.trajectory is not None, (uid, result.violations)
+        best = route_through(starts[uid], plan.targets[uid],
+                             mission.scene.channel(plan.allocation[uid]), circles)
+        assert best is not None
+        assert result.trajectory.length_m <= 1.05 * best.length_m, uid
+        flown += result.trajectory.length_m
+        shortest += best.length_m
+    assert flown <= 1.01 * shortest

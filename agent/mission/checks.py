@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agent.mission.schema import ChannelSpec, MissionSpec, ThreatSpec
-from planners.fleet import SLOT_SPACING_FACTOR, WIDE_SLOT_SPACING_FACTOR, target_slots
+from planners.fleet import SLOT_SPACING_FACTOR, passable_pitch_m, target_slots
 from planners.geometry import point_in_polygon, point_segment_distance, segments_intersect
 from planners.scene import Point2
 
@@ -79,11 +79,11 @@ def target_spacing_m(spec: MissionSpec) -> float:
     """Distance between neighbouring target slots [m]: d_s with planners.fleet's margin.
 
     UAVs hold at their slots after arrival; at exactly d_s apart they would block each other's
-    approach (measured by helper alloc), hence ``SLOT_SPACING_FACTOR`` x d_s, or
-    ``WIDE_SLOT_SPACING_FACTOR`` x d_s when the target area holds the fleet that far apart
-    (then a UAV can pass between two parked ones).
+    approach (measured by helper alloc), hence ``SLOT_SPACING_FACTOR`` x d_s, or the passable
+    pitch (:func:`planners.fleet.passable_pitch_m`) when the target area holds the fleet that
+    far apart (then a UAV can pass between two parked ones).
     """
-    wide = WIDE_SLOT_SPACING_FACTOR * spec.safe_distance_m
+    wide = passable_pitch_m(spec.safe_distance_m, spec.planner.separation_margin_m)
     try:
         if len(target_slots(spec.target_area.center, spec.target_area.radius_m, wide)) \
                 >= fleet_size(spec):

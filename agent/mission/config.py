@@ -137,8 +137,8 @@ class Mission:
     start_area: Area
     target_area: Area
     target_slots: tuple[Point2, ...]
-    """Target points in the target area, 2.25 or 1.5 x d_s apart (target_spacing_m), central
-    first."""
+    """Target points in the target area, ``2 (d_s + M/2) + 2`` m or 1.5 x d_s apart
+    (target_spacing_m), central first."""
     fleet: tuple[FleetUav, ...]
     allocation: AllocationParams
     planner: PlannerParams
