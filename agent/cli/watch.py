@@ -21,7 +21,8 @@ EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("mission", type=Path, help="mission YAML (its name is the Zenoh namespace)")
+    p.add_argument("mission", type=Path, metavar="MISSION.yaml",
+                   help="mission YAML (its name is the Zenoh namespace)")
     p.add_argument("--zenoh", type=Path, default=None, metavar="CONF.json5",
                    help="Zenoh JSON5 config file (with access control: an observer's, from "
                         "`swarmplan certs --observers`)")
