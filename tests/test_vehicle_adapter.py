@@ -352,3 +352,16 @@ async def test_a_speed_command_slows_the_mission_and_a_parameter_is_set(vehicle:
     assert slowed.flight_mode == "MISSION"  # still on its mission, only slower
     with pytest.raises(VehicleTimeout):  # PX4 (and the sitl) leave an unknown name unanswered
         await vehicle.set_param("NO_SUCH_PARAM", 1.0, timeout_s=3.0)
+
+
+async def test_a_command_past_its_deadline_still_ends_before_mavsdk_is_released(sitl: Sitl) -> None:
+    # MAVSDK answers an unknown parameter with TIMEOUT only after 3 s; our deadline is shorter.
+    # Releasing MAVSDK under the pending native call left its worker thread blocked for good,
+    # and the interpreter hung joining it at exit (CI ran out of time on it).
+    async with Vehicle("uav1", link_timeout_s=1.0) as vehicle:
+        await vehicle.connect(f"udpin://127.0.0.1:{sitl.port}", timeout_s=5.0)
+        await vehicle.wait_healthy(timeout_s=10.0)
+        with pytest.raises(VehicleTimeout):
+            await vehicle.set_param("NO_SUCH_PARAM", 1.0, timeout_s=0.5)
+    # Every worker thread has returned from libcmavsdk: the executor shuts down.
+    await asyncio.wait_for(asyncio.get_running_loop().shutdown_default_executor(), 15.0)

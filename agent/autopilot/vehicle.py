@@ -128,6 +128,10 @@ _RESULTS: dict[type, tuple[frozenset[Any], Any]] = {
 
 
 _SETTLE_S = 0.2
+_NATIVE_DRAIN_S = 5.0
+"""How long ``close`` lets native calls that outlived their deadline finish before it releases
+MAVSDK: its own command timeouts end them within about 3 s (measured: an unanswered PARAM_SET
+returns TIMEOUT after 3.0 s)."""
 """Pause before destroying a MAVSDK instance whose wait just ended [s]."""
 
 _LEVELS = {
@@ -232,6 +236,7 @@ class Vehicle:
         self._param: Any = None
         self._direct: Any = None
         self._tasks: set[asyncio.Task[None]] = set()
+        self._native_calls: set[asyncio.Future[Any]] = set()
         self._state = VehicleState()
         self._changed = asyncio.Event()
         self._uploads = 0
@@ -309,6 +314,8 @@ class Vehicle:
                 task.cancel()
             await asyncio.gather(*tasks, return_exceptions=True)
             self._tasks.clear()
+            if self._native_calls:
+                await asyncio.wait(set(self._native_calls), timeout=_NATIVE_DRAIN_S)
             self._destroy()
             log.info("%s: vehicle adapter closed (on_shutdown=%s)", self.uav_id, self.on_shutdown)
 
@@ -567,7 +574,7 @@ class Vehicle:
         self._require(what)
         try:
             async with asyncio.timeout(timeout_s):
-                return await call()
+                return await self._native(call())
         except TimeoutError as e:
             raise VehicleTimeout(f"{self.uav_id}: {what}", timeout_s) from e
         except (ActionError, TelemetryError, ParamError) as e:
@@ -580,6 +587,20 @@ class Vehicle:
         except MissionError as e:
             denied = self._mission_failure(what, e, timeout_s, lambda r: CommandDenied(what, r))
             raise denied from e
+
+    def _native(self, call: Awaitable[T]) -> Awaitable[T]:
+        """``call`` shielded from our deadlines, and remembered until it returns.
+
+        MAVSDK's asyncio plugins run each blocking native call on a worker thread: a deadline
+        that cancels the await leaves that thread inside libcmavsdk. Releasing MAVSDK under it
+        took its timeout handler away, so the call never returned and the interpreter hung
+        joining the thread at exit (seen in CI). ``close`` waits for these first.
+        """
+        task = asyncio.ensure_future(call)
+        self._native_calls.add(task)
+        task.add_done_callback(_forget_native)
+        task.add_done_callback(self._native_calls.discard)
+        return asyncio.shield(task)
 
     async def _transfer(
         self,
@@ -604,7 +625,7 @@ class Vehicle:
                 while True:
                     attempts += 1
                     try:
-                        return await call(), attempts
+                        return await self._native(call()), attempts
                     except MissionError as e:
                         lossy = e.result == MissionResult.TIMEOUT and self._state.link_ok
                         if e.result != MissionResult.BUSY and not lossy:
@@ -782,3 +803,9 @@ class Vehicle:
         """Fly home and land (PX4 climbs to its RTL altitude first)."""
         deadline_s = self.command_timeout_s if timeout_s is None else timeout_s
         await self._command("return to launch", lambda: self._action.return_to_launch(), deadline_s)
+
+
+def _forget_native(task: asyncio.Future[Any]) -> None:
+    """Retrieve the outcome of a native call nobody awaits any more (no 'never retrieved')."""
+    if not task.cancelled():
+        task.exception()
