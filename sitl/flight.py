@@ -3,15 +3,21 @@
 This is PX4's commander + navigator reduced to what the agent relies on (all measured on PX4 SITL,
 ``px4-reference/summary.md``):
 
-- MISSION on the ground, armed: climb vertically to the current item's altitude (at least
-  MIS_TAKEOFF_ALT), then fly the items; fly-through inside the acceptance radius.
+- MISSION on the ground, armed: after the spool-up and take-off ramp, climb vertically to the
+  current item's altitude (at least MIS_TAKEOFF_ALT), slowly (MPC_TKO_SPEED) below
+  MPC_LAND_ALT1; then fly the items; the next item becomes current inside the acceptance radius.
+- The cruise speed is MPC_XY_CRUISE when a mission starts (PX4 resets it on activation and
+  replays the last DO_CHANGE_SPEED item it has run); a DO_CHANGE_SPEED item takes effect when
+  the navigator reaches it, i.e. MAVSDK's item speed only after its waypoint is reached.
 - A mission loaded while flying in MISSION mode is flown from its first item at once.
 - End of mission: LOITER (MAVSDK's HOLD) at the last waypoint, still armed.
 - LOITER during a mission pauses it; MISSION again resumes towards the same item.
 - RTL: climb to RTL_RETURN_ALT (30 m) unless higher, return, descend, disarm 2 s after touchdown.
 - Armed on the ground without taking off: disarm after COM_DISARM_PRFLT (10 s).
 
-Commands return ``(new_state, result)`` with MAV_RESULT codes; nothing here does I/O.
+How the vehicle flies between items is PX4's setpoint chain (``sitl.kinematics``) with the
+shared :class:`planners.flight_model.FlightModel`. Commands return ``(new_state, result)`` with
+MAV_RESULT codes; nothing here does I/O.
 """
 
 from __future__ import annotations
@@ -20,7 +26,8 @@ import math
 from dataclasses import dataclass, field, replace
 from enum import Enum, IntEnum
 
-from sitl.kinematics import Body, Limits, Setpoint, step_body
+from planners.flight_model import DEFAULT_MODEL, FlightModel
+from sitl.kinematics import CALM, Body, Disturbance, Setpoint, reset_autopilot, step_body
 from sitl.mission import PlanItem, StepKind
 from sitl.modes import FlightMode, LandedState, MissionState
 
@@ -33,9 +40,11 @@ __all__ = [
     "change_speed",
     "disarm",
     "load_mission",
+    "place",
     "reposition",
     "set_battery",
     "set_current",
+    "set_disturbance",
     "set_gps",
     "set_mode",
     "step",
@@ -73,8 +82,8 @@ class Phase(Enum):
 class FlightConfig:
     """Vehicle parameters (PX4 names and defaults)."""
 
-    limits: Limits = field(default_factory=Limits)
-    """Airframe limits."""
+    model: FlightModel = DEFAULT_MODEL
+    """PX4's parameters and the airframe's (the planners' flight model)."""
     cruise_speed_m_s: float = 5.0
     """Speed of missions until a DO_CHANGE_SPEED, and of RTL (MPC_XY_CRUISE) [m/s]."""
     takeoff_alt_m: float = 2.5
@@ -87,8 +96,6 @@ class FlightConfig:
     """Below this height the descent slows down (MPC_LAND_ALT1) [m]."""
     land_alt2_m: float = 5.0
     """Below this height the descent is at land speed (MPC_LAND_ALT2) [m]."""
-    alt_accept_m: float = 0.8
-    """Altitude acceptance of waypoints (NAV_MC_ALT_RAD) [m]."""
     disarm_land_s: float = 2.0
     """Auto-disarm after landing (COM_DISARM_LAND) [s]."""
     disarm_preflight_s: float = 10.0
@@ -125,6 +132,8 @@ class FlightState:
     """MAVLink index of the current item."""
     started: bool = False
     """The mission has been started since it was loaded."""
+    started_at_s: float = math.nan
+    """When the mission was last started or resumed (or, flying one, a new one loaded) [s]."""
     complete: bool = False
     hold_until_s: float = 0.0
     """End of the hover at a reached item [s]."""
@@ -139,6 +148,16 @@ class FlightState:
     battery_pct: float = 100.0
     """Remaining battery [%]."""
     gps_ok: bool = True
+    disturbance: Disturbance = CALM
+    """Timing faults of the airframe: speed factor and steady wind."""
+    leg_from: Point3 | None = None
+    """Where the leg to the current item began (the previous item, or the position where the
+    item became current): the line PX4 rejoins after a turn."""
+    mission_speed_m_s: float = math.nan
+    """Speed of the last DO_CHANGE_SPEED item run in this mission, replayed when the mission is
+    resumed (PX4 ``replayCachedSpeedChangeItems``); NaN: none yet [m/s]."""
+    climb_at_s: float = 0.0
+    """A take-off from the ground starts climbing at this time (spool-up, take-off ramp) [s]."""
 
     @property
     def in_air(self) -> bool:
@@ -173,17 +192,19 @@ def _pos(s: FlightState) -> Point3:
 
 
 def _braking_point(s: FlightState) -> Point3:
-    """Where the vehicle stops when it brakes now: PX4's hold point."""
+    """Where the vehicle stops when it brakes now: PX4's hold point (TrajMath
+    ``computeBrakingDistanceFromVelocity``: v^2 / (2a) after a jerk delay of a / j)."""
     b = s.body
-    a = s.config.limits.accel_m_s2
-    k = b.ground_speed_m_s / (2.0 * a)
+    m = s.config.model
+    v = b.ground_speed_m_s
+    k = v / (2.0 * m.accel_m_s2) + m.accel_m_s2 / m.jerk_m_s3  # distance / speed [s]
     return (b.east_m + b.v_east_m_s * k, b.north_m + b.v_north_m_s * k, b.up_m)
 
 
 def _descent_cap(s: FlightState) -> float:
     c = s.config
     up = s.body.up_m
-    fast = c.limits.descent_m_s
+    fast = c.model.descent_m_s
     if up >= c.land_alt1_m:
         return fast
     if up <= c.land_alt2_m:
@@ -192,15 +213,19 @@ def _descent_cap(s: FlightState) -> float:
     return c.land_speed_m_s + frac * (fast - c.land_speed_m_s)
 
 
-def _skip_do(s: FlightState, seq: int) -> tuple[int, float]:
-    """First navigation item at or after ``seq`` and the cruise speed after the DO items."""
-    speed = s.speed_m_s
+def _skip_do(s: FlightState, seq: int, speed_m_s: float | None = None,
+             ) -> tuple[int, float, float]:
+    """First navigation item at or after ``seq``, the cruise speed after the DO items (from
+    ``speed_m_s``, default the current one) and the last DO_CHANGE_SPEED item's speed among
+    them (else ``s.mission_speed_m_s``)."""
+    speed = s.speed_m_s if speed_m_s is None else speed_m_s
+    item_speed = s.mission_speed_m_s
     while seq < len(s.plan) and not s.plan[seq].kind.is_nav:
         item = s.plan[seq]
         if item.kind is StepKind.SPEED and math.isfinite(item.speed_m_s) and item.speed_m_s > 0:
-            speed = min(item.speed_m_s, s.config.limits.max_speed_m_s)
+            speed = item_speed = min(item.speed_m_s, s.config.model.max_speed_m_s)
         seq += 1
-    return seq, speed
+    return seq, speed, item_speed
 
 
 def _item_target(s: FlightState, item: PlanItem) -> Point3:
@@ -213,6 +238,18 @@ def _item_target(s: FlightState, item: PlanItem) -> Point3:
 def _mission_phase(s: FlightState) -> Phase:
     """Where a (re)started mission begins: the take-off climb unless already flying."""
     return Phase.CLIMB if s.landed in (LandedState.ON_GROUND, LandedState.TAKEOFF) else Phase.FLY
+
+
+def _climb_at(s: FlightState) -> float:
+    """When a take-off commanded now starts to climb: PX4 spools the motors up for
+    COM_SPOOLUP_TIME after arming, then ramps the take-off thrust (MPC_TKO_RAMP_T); the model's
+    ``takeoff_delay_s`` is the whole wait when both start together (arm, then start)."""
+    delay = s.config.model.takeoff_delay_s
+    spool = min(1.0, delay)
+    return max(s.t_s + delay - spool, s.armed_at_s + delay)
+
+
+
 
 
 def _hover(s: FlightState, mode: FlightMode = FlightMode.LOITER) -> FlightState:
@@ -256,10 +293,17 @@ def set_mode(s: FlightState, mode: FlightMode) -> tuple[FlightState, Result]:
             return (_hover(s, FlightMode.MISSION) if not s.in_air else _hover(s)), Result.ACCEPTED
         if s.complete:
             return (s if s.mode is FlightMode.LOITER else _hover(s)), Result.ACCEPTED
-        seq, speed = _skip_do(s, s.current_seq)
+        # PX4 resets the cruise speed on activation and replays the last speed item it ran
+        resume = s.mission_speed_m_s if math.isfinite(s.mission_speed_m_s) else (
+            s.config.cruise_speed_m_s)
+        seq, speed, item_speed = _skip_do(s, s.current_seq, resume)
+        climbing = _mission_phase(s) is Phase.CLIMB
         return (
-            replace(s, mode=FlightMode.MISSION, started=True, current_seq=seq, speed_m_s=speed,
-                    phase=_mission_phase(s)),
+            replace(s, mode=FlightMode.MISSION, started=True, started_at_s=s.t_s,
+                    current_seq=seq, speed_m_s=speed,
+                    mission_speed_m_s=item_speed, phase=_mission_phase(s),
+                    leg_from=_pos(s), climb_at_s=_climb_at(s) if climbing and (
+                        s.phase is not Phase.CLIMB) else s.climb_at_s),
             Result.ACCEPTED,
         )
     if mode is FlightMode.RTL:
@@ -286,7 +330,8 @@ def takeoff(s: FlightState, up_m: float | None) -> tuple[FlightState, Result]:
     alt = up_m if up_m is not None and math.isfinite(up_m) else s.home[2] + s.config.takeoff_alt_m
     return (
         replace(s, mode=FlightMode.TAKEOFF, phase=Phase.CLIMB,
-                target=(s.body.east_m, s.body.north_m, max(alt, s.body.up_m))),
+                target=(s.body.east_m, s.body.north_m, max(alt, s.body.up_m)),
+                climb_at_s=_climb_at(s) if not s.in_air else s.t_s),
         Result.ACCEPTED,
     )
 
@@ -297,7 +342,7 @@ def reposition(s: FlightState, target: Point3, speed_m_s: float) -> tuple[Flight
         return s, Result.TEMPORARILY_REJECTED
     speed = s.speed_m_s
     if math.isfinite(speed_m_s) and speed_m_s > 0:
-        speed = min(speed_m_s, s.config.limits.max_speed_m_s)
+        speed = min(speed_m_s, s.config.model.max_speed_m_s)
     return replace(s, mode=FlightMode.LOITER, target=target, phase=Phase.IDLE,
                    speed_m_s=speed), Result.ACCEPTED
 
@@ -306,7 +351,7 @@ def change_speed(s: FlightState, speed_m_s: float) -> tuple[FlightState, Result]
     """DO_CHANGE_SPEED: new cruise speed; non-positive values keep the current one."""
     if not math.isfinite(speed_m_s) or speed_m_s <= 0:
         return s, Result.ACCEPTED
-    return replace(s, speed_m_s=min(speed_m_s, s.config.limits.max_speed_m_s)), Result.ACCEPTED
+    return replace(s, speed_m_s=min(speed_m_s, s.config.model.max_speed_m_s)), Result.ACCEPTED
 
 
 def load_mission(s: FlightState, plan: tuple[PlanItem, ...], mission_id: int) -> FlightState:
@@ -316,23 +361,29 @@ def load_mission(s: FlightState, plan: tuple[PlanItem, ...], mission_id: int) ->
     waits, NOT_STARTED. Clearing in flight loiters where the vehicle is.
     """
     s = replace(s, plan=plan, mission_id=mission_id, current_seq=0, complete=False,
-                started=False, reached_seq=-1, hold_until_s=0.0)
+                started=False, reached_seq=-1, hold_until_s=0.0, mission_speed_m_s=math.nan)
     if s.mode is not FlightMode.MISSION:
         return s
     if not plan:
         return _hover(s) if s.in_air else s
-    seq, speed = _skip_do(s, 0)
-    return replace(s, current_seq=seq, speed_m_s=speed, started=True, phase=_mission_phase(s))
+    # a new mission while flying one: PX4 keeps its cruise speed and flies item 0 at once
+    seq, speed, item_speed = _skip_do(s, 0)
+    phase = _mission_phase(s)
+    return replace(s, current_seq=seq, speed_m_s=speed, mission_speed_m_s=item_speed,
+                   started=True, started_at_s=s.t_s, phase=phase, leg_from=_pos(s),
+                   climb_at_s=_climb_at(s) if phase is Phase.CLIMB and s.phase is not Phase.CLIMB
+                   else s.climb_at_s)
 
 
 def set_current(s: FlightState, seq: int) -> tuple[FlightState, bool]:
     """MISSION_SET_CURRENT: continue from item ``seq``; False when out of range."""
     if not 0 <= seq < len(s.plan):
         return s, False
-    nseq, speed = _skip_do(s, seq)
+    nseq, speed, item_speed = _skip_do(s, seq)
     if nseq >= len(s.plan):
         return s, False
-    s = replace(s, current_seq=nseq, speed_m_s=speed, complete=False, hold_until_s=0.0)
+    s = replace(s, current_seq=nseq, speed_m_s=speed, mission_speed_m_s=item_speed,
+                complete=False, hold_until_s=0.0, leg_from=_pos(s))
     if s.mode is FlightMode.MISSION:
         s = replace(s, phase=_mission_phase(s))
     return s, True
@@ -351,6 +402,24 @@ def set_battery(s: FlightState, pct: float) -> FlightState:
     return replace(s, battery_pct=min(100.0, max(0.0, pct)))
 
 
+def place(s: FlightState, point: Point3) -> FlightState:
+    """Put the vehicle, armed, hovering in LOITER at ``point``, its autopilot at rest (a test
+    knob: a flight's start state without flying there first)."""
+    body = reset_autopilot(Body(east_m=point[0], north_m=point[1], up_m=max(point[2], 0.0)))
+    landed = LandedState.IN_AIR if point[2] > 0.0 else LandedState.ON_GROUND
+    return replace(s, body=body, armed=True, armed_at_s=s.t_s, landed=landed, landed_at_s=None,
+                   mode=FlightMode.LOITER, phase=Phase.IDLE, target=(body.east_m, body.north_m,
+                                                                      body.up_m),
+                   leg_from=None)
+
+
+def set_disturbance(s: FlightState, disturbance: Disturbance) -> FlightState:
+    """Set the airframe's timing faults (speed factor, steady wind); they act from now on."""
+    if not (disturbance.speed_factor > 0.0 and math.isfinite(disturbance.speed_factor)):
+        raise ValueError(f"speed factor must be a positive number, got {disturbance.speed_factor}")
+    return replace(s, disturbance=disturbance)
+
+
 # ---------------------------------------------------------------- stepping
 
 
@@ -364,7 +433,7 @@ def _drain(s: FlightState, dt_s: float) -> float:
 
 
 def _fly(s: FlightState, sp: Setpoint, dt_s: float) -> FlightState:
-    return replace(s, body=step_body(s.body, sp, s.config.limits, dt_s))
+    return replace(s, body=step_body(s.body, sp, s.config.model, dt_s, s.disturbance))
 
 
 def _stop_sp(s: FlightState, target: Point3, speed_m_s: float | None = None,
@@ -374,9 +443,32 @@ def _stop_sp(s: FlightState, target: Point3, speed_m_s: float | None = None,
                     descent_m_s=descent_m_s)
 
 
+def _climb_sp(s: FlightState, target: Point3) -> Setpoint:
+    """A take-off climb: MPC_TKO_SPEED, ramped, below MPC_LAND_ALT1 (FlightTaskAuto
+    ``_updateTrajConstraints``), the auto climb rate above."""
+    m = s.config.model
+    if s.body.up_m - s.home[2] < m.takeoff_slow_alt_m:
+        return Setpoint(target[0], target[1], target[2], s.speed_m_s,
+                        climb_m_s=m.takeoff_speed_m_s,
+                        climb_accel_m_s2=m.takeoff_speed_m_s / _TAKEOFF_RAMP_S)
+    return _stop_sp(s, target)
+
+
+_TAKEOFF_RAMP_S = 3.0
+"""MPC_TKO_RAMP_T: a take-off's vertical acceleration is MPC_TKO_SPEED over this [s]."""
+
+
+def _takeoff_climb(s: FlightState, dt_s: float) -> FlightState:
+    """Wait on the ground for the spool-up and ramp, then climb towards ``s.target``."""
+    if s.body.up_m <= 0.0 and s.t_s < s.climb_at_s:
+        return replace(s, body=reset_autopilot(s.body))
+    return _fly(s, _climb_sp(s, s.target), dt_s)
+
+
 def _touchdown(s: FlightState) -> FlightState:
     if s.body.up_m <= 0.0 and s.in_air:
-        return replace(s, landed=LandedState.ON_GROUND, landed_at_s=s.t_s, phase=Phase.IDLE)
+        return replace(s, landed=LandedState.ON_GROUND, landed_at_s=s.t_s, phase=Phase.IDLE,
+                       body=reset_autopilot(s.body))
     return s
 
 
@@ -387,14 +479,17 @@ def _descend(s: FlightState, dt_s: float) -> FlightState:
 
 
 def _climb_done(s: FlightState) -> bool:
-    return s.body.up_m >= s.target[2] - 0.1
+    """PX4 accepts a take-off altitude within NAV_MC_ALT_RAD."""
+    return s.body.up_m >= s.target[2] - s.config.model.alt_accept_m
 
 
 def _advance(s: FlightState, from_seq: int) -> FlightState:
     """Item ``from_seq`` is reached: run the DO items after it and move to the next nav item."""
-    nseq, speed = _skip_do(s, from_seq + 1)
+    nseq, speed, item_speed = _skip_do(s, from_seq + 1)
+    reached = s.plan[from_seq]
+    leg_from = _item_target(s, reached) if reached.kind.is_nav else _pos(s)
     s = replace(s, reached_seq=nseq - 1, reached_count=s.reached_count + 1, speed_m_s=speed,
-                hold_until_s=0.0)
+                mission_speed_m_s=item_speed, hold_until_s=0.0, leg_from=leg_from)
     if nseq >= len(s.plan):
         last = s.plan[from_seq]
         hover = _item_target(s, last) if last.kind.is_nav else _braking_point(s)
@@ -405,21 +500,23 @@ def _advance(s: FlightState, from_seq: int) -> FlightState:
     return replace(s, current_seq=nseq, phase=Phase.FLY)
 
 
-def _pass_speed(s: FlightState, item: PlanItem, target: Point3) -> float:
-    """Fly-through speed at a waypoint: full on a straight line, 0 for a U-turn or a stop."""
+def _next_position(s: FlightState, item: PlanItem) -> tuple[float, float] | None:
+    """The navigator's "next" setpoint: the next item with a position, when the vehicle is to
+    fly through ``item`` (no hold time); None makes it stop at ``item``."""
     if item.hold_s > 0.0 or item.kind is not StepKind.WAYPOINT:
-        return 0.0
-    nseq, _ = _skip_do(s, item.seq + 1)
-    if nseq >= len(s.plan) or s.plan[nseq].kind is not StepKind.WAYPOINT:
-        return 0.0
+        return None
+    nseq, _, _ = _skip_do(s, item.seq + 1)
+    if nseq >= len(s.plan) or s.plan[nseq].kind not in (StepKind.WAYPOINT, StepKind.LOITER):
+        return None
     nxt = _item_target(s, s.plan[nseq])
-    ax, ay = target[0] - s.body.east_m, target[1] - s.body.north_m
-    bx, by = nxt[0] - target[0], nxt[1] - target[1]
-    na, nb = math.hypot(ax, ay), math.hypot(bx, by)
-    if na < 1e-6 or nb < 1e-6:
-        return 0.0
-    cos_turn = (ax * bx + ay * by) / (na * nb)
-    return s.speed_m_s * max(0.0, 0.5 * (1.0 + cos_turn))
+    return (nxt[0], nxt[1])
+
+
+def _waypoint_sp(s: FlightState, item: PlanItem, target: Point3) -> Setpoint:
+    frm = s.leg_from if s.leg_from is not None else _pos(s)
+    return Setpoint(target[0], target[1], target[2], s.speed_m_s,
+                    accept_radius_m=item.accept_radius_m, next=_next_position(s, item),
+                    previous=(frm[0], frm[1]))
 
 
 def _mission_step(s: FlightState, dt_s: float) -> FlightState:
@@ -430,13 +527,14 @@ def _mission_step(s: FlightState, dt_s: float) -> FlightState:
         first_up = _item_target(s, item)[2] if item.kind is not StepKind.LAND else 0.0
         climb_up = max(first_up, s.home[2] + s.config.takeoff_alt_m)
         if not s.in_air or s.phase is not Phase.CLIMB:  # the climb starts over this point
+            climb_at = s.climb_at_s if s.phase is Phase.CLIMB else _climb_at(s)
             s = replace(s, phase=Phase.CLIMB, landed=LandedState.TAKEOFF, landed_at_s=None,
-                        target=(s.body.east_m, s.body.north_m, climb_up))
+                        target=(s.body.east_m, s.body.north_m, climb_up), climb_at_s=climb_at)
         elif s.target[2] != climb_up:  # a new mission (or item) during the climb
             s = replace(s, target=(s.target[0], s.target[1], climb_up))
-        s = _fly(s, _stop_sp(s, s.target), dt_s)
+        s = _takeoff_climb(s, dt_s)
         if _climb_done(s):
-            s = replace(s, landed=LandedState.IN_AIR, phase=Phase.FLY)
+            s = replace(s, landed=LandedState.IN_AIR, phase=Phase.FLY, leg_from=_pos(s))
             if item.kind is StepKind.TAKEOFF:
                 s = _advance(s, item.seq)
         return s
@@ -462,10 +560,9 @@ def _mission_step(s: FlightState, dt_s: float) -> FlightState:
     if s.phase is Phase.HOLD:
         s = _fly(s, _stop_sp(s, target), dt_s)
         return _advance(s, item.seq) if s.t_s >= s.hold_until_s else s
-    sp = Setpoint(target[0], target[1], target[2], s.speed_m_s, _pass_speed(s, item, target))
-    s = _fly(s, sp, dt_s)
+    s = _fly(s, _waypoint_sp(s, item, target), dt_s)
     dh = math.hypot(target[0] - s.body.east_m, target[1] - s.body.north_m)
-    if dh > item.accept_radius_m or abs(target[2] - s.body.up_m) > s.config.alt_accept_m:
+    if dh > item.accept_radius_m or abs(target[2] - s.body.up_m) > s.config.model.alt_accept_m:
         return s
     if item.kind is StepKind.LOITER:
         return replace(s, phase=Phase.HOLD, hold_until_s=math.inf, reached_seq=item.seq,
@@ -518,8 +615,9 @@ def step(s: FlightState, dt_s: float) -> FlightState:
     s = replace(s, t_s=s.t_s + dt_s, battery_pct=_drain(s, dt_s))
     if not s.armed:
         if s.body.up_m > 0.0 or s.in_air:  # forced disarm in the air: it drops
-            s = replace(s, body=replace(s.body, up_m=0.0, v_east_m_s=0.0, v_north_m_s=0.0,
-                                        v_up_m_s=0.0), landed=LandedState.ON_GROUND)
+            s = replace(s, body=reset_autopilot(replace(
+                s.body, up_m=0.0, v_east_m_s=0.0, v_north_m_s=0.0, v_up_m_s=0.0)),
+                landed=LandedState.ON_GROUND)
         return s
     if not s.in_air and not _wants_takeoff(s):
         return _ground_step(s)
@@ -531,10 +629,10 @@ def step(s: FlightState, dt_s: float) -> FlightState:
         return _descend(s, dt_s)
     if s.mode is FlightMode.TAKEOFF:
         s = replace(s, landed=LandedState.TAKEOFF, landed_at_s=None)
-        s = _fly(s, _stop_sp(s, s.target), dt_s)
-        if _climb_done(s):
+        s = _takeoff_climb(s, dt_s)
+        if _climb_done(s):  # PX4 then holds the take-off altitude
             s = replace(s, mode=FlightMode.LOITER, landed=LandedState.IN_AIR, phase=Phase.IDLE,
-                        target=_pos(s))
+                        target=(s.body.east_m, s.body.north_m, s.target[2]))
         return s
     if s.landed is not LandedState.IN_AIR:
         s = replace(s, landed=LandedState.IN_AIR)

@@ -81,15 +81,15 @@ class ParamStore:
 
     def apply(self, config: FlightConfig) -> FlightConfig:
         """The flight config with these parameter values."""
-        limits = replace(
-            config.limits,
+        model = replace(
+            config.model,
             max_speed_m_s=self.value("MPC_XY_VEL_MAX"),
             climb_m_s=self.value("MPC_Z_VEL_MAX_UP"),
             descent_m_s=self.value("MPC_Z_VEL_MAX_DN"),
         )
         return replace(
             config,
-            limits=limits,
+            model=model,
             cruise_speed_m_s=self.value("MPC_XY_CRUISE"),
             takeoff_alt_m=self.value("MIS_TAKEOFF_ALT"),
             rtl_alt_m=self.value("RTL_RETURN_ALT"),

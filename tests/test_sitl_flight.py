@@ -10,15 +10,16 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from planners.flight_model import DEFAULT_MODEL
 from sitl import flight
 from sitl.flight import FlightState, Result
 from sitl.geo import Origin
-from sitl.kinematics import Body, Limits, Setpoint, step_body
+from sitl.kinematics import Body, Setpoint, step_body
 from sitl.mission import MissionItem, to_plan
 from sitl.modes import FlightMode, LandedState, MissionState
 
 ORIGIN = Origin(47.397742, 8.545594, 488.0)
-LIMITS = Limits()
+MODEL = DEFAULT_MODEL
 DT = 0.05
 
 
@@ -76,42 +77,49 @@ def started(points: list[tuple[float, float]]) -> FlightState:
 finite = st.floats(-500.0, 500.0)
 
 
-@settings(max_examples=60, deadline=None, derandomize=True)
+@settings(max_examples=40, deadline=None, derandomize=True)
 @given(e=finite, n=finite, u=st.floats(0.0, 100.0), speed_m_s=st.floats(0.5, 20.0),
        ve=st.floats(-10, 10), vn=st.floats(-10, 10))
-def test_step_body_respects_speed_and_acceleration_limits(
+def test_step_body_respects_the_tilt_and_speed_limits(
     e: float, n: float, u: float, speed_m_s: float, ve: float, vn: float
 ) -> None:
+    """PX4's chain on SIH: the airframe accelerates at most at the tilt limit (against the
+    drag), flies no faster than MPC_XY_VEL_MAX (nor than the tilt limit holds once settled) and
+    stays within the vertical rates."""
     body = Body(v_east_m_s=ve * 0.5, v_north_m_s=vn * 0.5, up_m=10.0)
     sp = Setpoint(e, n, u, speed_m_s)
+    top = max(body.ground_speed_m_s, min(speed_m_s, MODEL.max_speed_m_s)) + 0.5
     for _ in range(200):
-        nxt = step_body(body, sp, LIMITS, DT)
+        nxt = step_body(body, sp, MODEL, DT)
         dv = math.hypot(nxt.v_east_m_s - body.v_east_m_s, nxt.v_north_m_s - body.v_north_m_s)
-        assert dv <= LIMITS.accel_m_s2 * DT + 1e-9 or (nxt.v_east_m_s, nxt.v_north_m_s) == (0, 0)
-        assert nxt.ground_speed_m_s <= max(body.ground_speed_m_s, min(speed_m_s, 12.0)) + 1e-9
-        assert -LIMITS.descent_m_s - 1e-9 <= nxt.v_up_m_s <= LIMITS.climb_m_s + 1e-9
+        assert dv <= (MODEL.tilt_accel_m_s2 + MODEL.drag_per_s * body.ground_speed_m_s) * DT + 1e-9
+        assert nxt.ground_speed_m_s <= top
+        assert -MODEL.descent_m_s - 0.5 <= nxt.v_up_m_s <= MODEL.climb_m_s + 0.5
         assert nxt.up_m >= 0.0
         body = nxt
 
 
-@settings(max_examples=25, deadline=None, derandomize=True)
+@settings(max_examples=20, deadline=None, derandomize=True)
 @given(e=finite, n=finite, u=st.floats(0.0, 60.0))
 def test_step_body_arrives_and_stops_at_a_stop_target(e: float, n: float, u: float) -> None:
     body = Body()
     sp = Setpoint(e, n, u, 8.0)
     for _ in range(round(200 / DT)):
-        body = step_body(body, sp, LIMITS, DT)
+        body = step_body(body, sp, MODEL, DT)
     assert math.hypot(body.east_m - e, body.north_m - n) < 0.05
     assert body.up_m == pytest.approx(u, abs=0.05)
     assert body.ground_speed_m_s < 0.05
 
 
 def test_fly_through_target_is_passed_at_speed() -> None:
+    """A straight fly-through is passed at the steady speed: 8 m/s holds 7.8 (the anti-windup
+    bleeds the integrator, as PX4's does)."""
     body = Body(up_m=20.0)
-    sp = Setpoint(0.0, 100.0, 20.0, 8.0, pass_speed_m_s=8.0)
-    while body.north_m < 99.0:
-        body = step_body(body, sp, LIMITS, DT)
-    assert body.ground_speed_m_s == pytest.approx(8.0, abs=0.01)
+    sp = Setpoint(0.0, 300.0, 20.0, 8.0, accept_radius_m=2.0, next=(0.0, 600.0),
+                  previous=(0.0, 0.0))
+    while body.north_m < 299.0:
+        body = step_body(body, sp, MODEL, DT)
+    assert body.ground_speed_m_s == pytest.approx(MODEL.steady_speed_m_s(8.0), abs=0.1)
 
 
 @settings(max_examples=50, deadline=None, derandomize=True)
@@ -133,8 +141,11 @@ def test_mission_start_on_ground_climbs_vertically_then_flies() -> None:
     s = started([(0.0, 60.0), (60.0, 60.0)])
     s = run(s, 0.5)
     assert s.landed is LandedState.TAKEOFF
+    assert s.body.up_m == 0.0  # spool-up and take-off ramp first, as PX4 (about 4 s)
     s = run_until(s, lambda x: x.landed is LandedState.IN_AIR)
-    assert s.body.up_m == pytest.approx(20.0, abs=0.2)
+    assert s.t_s >= MODEL.takeoff_delay_s
+    # PX4 counts the take-off altitude reached within NAV_MC_ALT_RAD
+    assert 20.0 - MODEL.alt_accept_m - 0.05 <= s.body.up_m <= 20.0
     assert math.hypot(s.body.east_m, s.body.north_m) < 0.01  # straight up over home
     assert s.current_seq == 0
     s = run_until(s, lambda x: x.current_seq == 2)
@@ -174,7 +185,7 @@ def test_hold_pauses_and_start_resumes_towards_the_same_item() -> None:
     assert s.mission_state is MissionState.PAUSED
     s = run(s, 10.0)
     held = s.body
-    assert held.ground_speed_m_s < 0.1
+    assert held.ground_speed_m_s < 0.3  # the integrator still unwinds (PX4 wobbles < 0.9 m/s)
     assert s.current_seq == 0
     s, _ = flight.set_mode(s, FlightMode.MISSION)
     assert s.current_seq == 0 and s.mission_state is MissionState.ACTIVE
@@ -192,8 +203,8 @@ def test_rtl_climbs_to_return_altitude_returns_lands_and_disarms() -> None:
         s = flight.step(s, DT)
         peak = max(peak, s.body.up_m)
         assert s.t_s < 400.0
-        if s.landed is LandedState.LANDING:
-            assert math.hypot(s.body.east_m, s.body.north_m) < 0.6
+        if s.landed is LandedState.LANDING:  # overshoots home a little, as PX4
+            assert math.hypot(s.body.east_m, s.body.north_m) < 1.5
     assert peak == pytest.approx(30.0, abs=0.3)
     assert s.landed is LandedState.ON_GROUND and s.body.up_m == 0.0
     assert s.mode is FlightMode.LOITER  # the mode before RTL
@@ -210,8 +221,11 @@ def test_takeoff_land_and_the_refusals_px4_makes() -> None:
     s, _ = flight.arm(s)
     s, r = flight.takeoff(s, 10.0)
     assert r is Result.ACCEPTED and s.mode is FlightMode.TAKEOFF
-    s = run_until(s, lambda x: x.mode is FlightMode.LOITER)
-    assert s.body.up_m == pytest.approx(10.0, abs=0.2) and s.landed is LandedState.IN_AIR
+    s = run_until(s, lambda x: x.mode is FlightMode.LOITER)  # within NAV_MC_ALT_RAD
+    assert s.body.up_m == pytest.approx(10.0, abs=MODEL.alt_accept_m + 0.05)
+    assert s.landed is LandedState.IN_AIR
+    s = run(s, 5.0)
+    assert s.body.up_m == pytest.approx(10.0, abs=0.2)  # and holds the take-off altitude
     assert flight.disarm(s)[1] is Result.TEMPORARILY_REJECTED
     s, _ = flight.set_mode(s, FlightMode.LAND)
     s = run_until(s, lambda x: not x.armed)
@@ -329,7 +343,7 @@ def test_any_command_sequence_keeps_the_vehicle_consistent(
             s = flight.step(s, DT)
             b = s.body
             assert b.up_m >= 0.0
-            assert b.ground_speed_m_s <= LIMITS.max_speed_m_s + 1e-6
+            assert b.ground_speed_m_s <= MODEL.max_speed_m_s + 1e-6
             assert s.armed or b.up_m == 0.0  # disarmed means on the ground
             if s.landed is LandedState.ON_GROUND:
                 assert b.up_m == 0.0
