@@ -1,0 +1,774 @@
+"""When PX4 will be where on a waypoint mission: the timing predictor of the flight model.
+
+Closed forms of what the simulated chain (``sitl.kinematics``) does with the same
+:class:`planners.flight_model.FlightModel`, with constants fitted to it and checked against the
+recordings of real PX4 (``bench/px4_fit.py``). Along the path, leg by leg (a leg ends where the
+navigator switches to the next item, at the item's acceptance radius):
+
+* **Speeding up** from a speed ``u`` (the start, or a corner) towards the steady speed ``W``
+  (the command less the integrator's leak, never above the tilt limit)::
+
+      v(tau) = u + (W - u) * ((1 - c) * ramp(tau) + c * creep(tau))
+      ramp   = clip((tau - t_d) / T_f, 0, 1),   T_f = (1 - c) |W - u| / a_f
+      creep  = 1 - exp(-max(tau - t_d - T_f, 0) / T_c)
+
+  The fast part is the smoothed setpoint pulling the vehicle along; the slow part, a share
+  ``c`` of the step, is the drag compensation the velocity integrator has to build up (PX4 from
+  a hover at 8 m/s: 6 m/s after 3.6 s, 7 m/s after 10 s, 7.9 m/s after 22 s).
+* **Slowing down** for an item along PX4's own limit (``speed_from_distance`` to the corner
+  speed PX4 plans there, :func:`planners.flight_model.passing_speeds`), as if the item were
+  ``brake_offset_m`` farther. The vehicle follows a short dip of the setpoint only partly: it
+  passes the switch at ``v_eff = v_arr - (v_arr - v_plan) * (1 - exp(-t_b / pass_lag_s))``,
+  with ``t_b`` the time PX4's limit takes to slow from the arrival speed to the planned one. A
+  corner that needs no slowing down does not interrupt the speeding up.
+* **Turning**: after a corner that slowed it down the vehicle flies on at ``v_eff`` for
+  ``turn_delay_s_per_rad`` per radian of turn before it speeds up again; it flies the corner on
+  a circle tangent to both legs ``corner_cut`` acceptance radii from the item.
+
+:func:`predict` is that model for one path, with the timed polyline; :func:`waypoint_times` a
+vectorised closed-form version for a swarm of candidate paths ``(n, k, 2)`` (the PSO cost): the
+same ingredients, with each corner's arrival speed taken as the steady speed and the speed-up
+losses added leg by leg (within ``tests/test_flight_predict.py``'s tolerance of
+:func:`predict`).
+
+**The first leg.** MAVSDK sends each item's speed as a DO_CHANGE_SPEED after its waypoint, and
+PX4 resets the cruise speed to MPC_XY_CRUISE when a mission starts, so unless the agent sets the
+speed at the start (``Action.set_current_speed`` after ``start_mission``, or MPC_XY_CRUISE), PX4
+flies the first leg at MPC_XY_CRUISE = 5 m/s. ``first_leg_speed_m_s`` says which: None (the
+default) assumes the agent made PX4 fly the item speed from the start; pass
+``model.default_cruise_m_s`` to predict PX4's default.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from planners.flight_model import (
+    DEFAULT_MODEL,
+    FlightModel,
+    speed_from_distance,
+    speed_from_distance_at,
+    turn_speed,
+)
+from planners.geometry import FloatArray
+
+__all__ = [
+    "Prediction",
+    "TakeoffPrediction",
+    "predict",
+    "predict_takeoff",
+    "waypoint_times",
+]
+
+
+@dataclass(frozen=True, eq=False)
+class Prediction:
+    """The predicted flight of one mission, on a clock that starts at the start command."""
+
+    waypoint_times_s: FloatArray
+    """(k,) when the vehicle is at each point: 0 for the start, then when PX4 reports each
+    item reached (at its acceptance radius) [s]."""
+    stop_s: float
+    """When the vehicle has come to rest at the last item [s]."""
+    times_s: FloatArray
+    """(m,) vertex times of the timed polyline [s], increasing."""
+    points: FloatArray
+    """(m, 3) ENU vertices [m]: linear interpolation between them stays within the requested
+    tolerance of the model's continuous path and speed profile."""
+    passing_speeds_m_s: FloatArray
+    """(k,) predicted speed at each point's switch (the start's speed, 0 at the stop) [m/s]."""
+
+    def position_at(self, t_s: float) -> FloatArray:
+        """ENU position [m] at ``t_s``: the start before 0, the last point after the stop."""
+        return np.array([np.interp(t_s, self.times_s, self.points[:, i]) for i in range(3)])
+
+
+@dataclass(frozen=True, eq=False)
+class TakeoffPrediction:
+    """A mission started on the ground: arm, spool up, climb vertically to the first item."""
+
+    climb_start_s: float
+    """When the vehicle leaves the ground, after the start command [s]."""
+    reached_s: float
+    """When PX4 reports the climb done (within NAV_MC_ALT_RAD of the altitude) [s]."""
+    times_s: FloatArray
+    """(m,) times of the climb profile [s]."""
+    up_m: FloatArray
+    """(m,) heights above the take-off point [m]."""
+
+
+# ---------------------------------------------------------------- one speed-up curve (floats)
+
+
+class _Curve:
+    """A speed-up from ``u`` towards ``w`` (uncapped) that holds ``u`` from ``t0`` for
+    ``hold`` first; distances are along the path from ``t0``. Internal: floats only."""
+
+    __slots__ = (
+        "cap",
+        "dw",
+        "hold",
+        "m",
+        "s_cap",
+        "s_td",
+        "s_tf",
+        "t0",
+        "tau_cap",
+        "tf",
+        "u",
+        "v_tf",
+        "w",
+    )
+
+    def __init__(self, u: float, w: float, cap: float, t0: float, hold: float,
+                 m: FlightModel) -> None:
+        self.u, self.w, self.cap, self.t0, self.hold, self.m = u, w, cap, t0, hold, m
+        c = m.creep_share
+        self.dw = w - u
+        self.tf = max((1.0 - c) * abs(self.dw) / m.ramp_accel_m_s2, 1e-6)
+        td = m.ramp_delay_s
+        self.s_td = u * td
+        self.v_tf = u + (1.0 - c) * self.dw
+        self.s_tf = u * (td + self.tf) + (1.0 - c) * self.dw * self.tf / 2.0
+        self.tau_cap = self._cap_tau()
+        self.s_cap = self._raw(self.tau_cap)[1] if math.isfinite(self.tau_cap) else math.inf
+
+    def _raw(self, tau: float) -> tuple[float, float, float]:
+        """(speed, distance, acceleration) of the uncapped curve ``tau`` after the hold."""
+        m = self.m
+        c, td, tc = m.creep_share, m.ramp_delay_s, m.creep_time_s
+        u, dw, tf = self.u, self.dw, self.tf
+        x = tau - td
+        if x <= 0.0:
+            return u, u * tau, 0.0
+        if x <= tf:
+            return (u + (1.0 - c) * dw * x / tf, u * tau + (1.0 - c) * dw * x * x / (2.0 * tf),
+                    (1.0 - c) * dw / tf)
+        y = x - tf
+        e = math.exp(-y / tc)
+        v = self.v_tf + c * dw * (1.0 - e)
+        return v, self.s_tf + self.v_tf * y + c * dw * (y - tc * (1.0 - e)), c * dw * e / tc
+
+    def _cap_tau(self) -> float:
+        """``tau`` at which the speed reaches the cap (inf: never)."""
+        m = self.m
+        c = m.creep_share
+        if self.u >= self.cap:
+            return 0.0
+        if self.w <= self.cap:
+            return math.inf
+        need = self.cap - self.u
+        if need <= (1.0 - c) * self.dw:
+            return m.ramp_delay_s + need / ((1.0 - c) * self.dw) * self.tf
+        frac = 1.0 - (need - (1.0 - c) * self.dw) / (c * self.dw)
+        return m.ramp_delay_s + self.tf - m.creep_time_s * math.log(max(frac, 1e-300))
+
+    def at(self, t: float) -> tuple[float, float, float]:
+        """(speed, distance since ``t0``, acceleration) at time ``t``."""
+        dt = t - self.t0
+        if dt <= self.hold:
+            return self.u, self.u * max(dt, 0.0), 0.0
+        tau = dt - self.hold
+        if tau <= self.tau_cap:
+            v, s, a = self._raw(tau)
+            return min(v, self.cap), self.u * self.hold + s, a
+        return self.cap, self.u * self.hold + self.s_cap + self.cap * (tau - self.tau_cap), 0.0
+
+    def time_at(self, s: float) -> float:
+        """When the curve has flown ``s`` from ``t0`` (the inverse of :meth:`at`)."""
+        u, m = self.u, self.m
+        held = u * self.hold
+        if s <= held:
+            return self.t0 + (s / u if u > 1e-9 else 0.0)
+        x = s - held
+        base = self.t0 + self.hold
+        if x >= self.s_cap:
+            return base + self.tau_cap + (x - self.s_cap) / self.cap
+        if x <= self.s_td:
+            return base + (x / u if u > 1e-9 else m.ramp_delay_s)
+        td = m.ramp_delay_s
+        if x <= self.s_tf:  # the ramp: a quadratic
+            alpha = (1.0 - m.creep_share) * self.dw / (2.0 * self.tf)
+            rhs = x - self.s_td
+            if abs(alpha) < 1e-12:
+                return base + td + rhs / max(u, 1e-9)
+            disc = max(u * u + 4.0 * alpha * rhs, 0.0)
+            return base + td + (-u + math.sqrt(disc)) / (2.0 * alpha)
+        tau = td + self.tf + (x - self.s_tf) / max(self.v_tf, 1e-6)
+        for _ in range(8):  # the creep: Newton (s is convex there, so it converges from above)
+            v, d, _ = self._raw(tau)
+            step = (d - x) / max(v, 1e-6)
+            tau -= step
+            if abs(step) < 1e-7:
+                break
+        return base + tau
+
+
+# ---------------------------------------------------------------- geometry
+
+
+def _geometry(p: FloatArray, radius: float, model: FlightModel,
+              ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Segment lengths ``(k-1,)``, the turn at each point ``(k,)``, the corner tangent length
+    ``(k,)`` and the leg lengths switch to switch along the flown path ``(k-1,)``."""
+    d = np.diff(p, axis=0)
+    seg = np.linalg.norm(d, axis=1)
+    k = len(p)
+    turn = np.zeros(k)
+    cut = np.zeros(k)
+    if k >= 3:
+        nu, nw = seg[:-1], seg[1:]
+        ok = (nu > 1e-3) & (nw > 1e-3)
+        cos = np.einsum("ki,ki->k", d[:-1], d[1:]) / np.where(ok, nu * nw, 1.0)
+        turn[1:-1] = np.where(ok, np.arccos(np.clip(cos, -1.0, 1.0)), 0.0)
+        cut[1:-1] = np.minimum(np.minimum(model.corner_cut * radius, nu / 2.0), nw / 2.0)
+        # a point reached from within its acceptance radius is no corner: the vehicle never
+        # flew the leg into it (e.g. a start a little off the first item)
+        turn[1:-1] = np.where(nu > radius, turn[1:-1], 0.0)
+    half = turn / 2.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        arc = np.where(turn > 1e-6, cut * turn / np.where(half > 0.0, np.tan(half), 1.0),
+                       2.0 * cut)
+    back = np.minimum(radius, seg)  # the switch is this far before each point
+    legs = seg - back
+    if k >= 3:
+        legs[1:] += back[:-1] - (2.0 * cut[1:-1] - arc[1:-1])
+    return seg, turn, cut, np.maximum(legs, 0.0)
+
+
+def _planned_exit(seg: FloatArray, turn: FloatArray, radius: float, cruise: FloatArray,
+                  model: FlightModel) -> FloatArray:
+    """PX4's planned speed at each point (its corner speed, capped by a stop at the point
+    after it and the leg's cruise speed); 0 at the last."""
+    k = len(turn)
+    corner = turn_speed(turn, model.turn_gain * model.accel_m_s2, radius)
+    after = np.zeros(k)
+    after[:-1] = speed_from_distance(seg, 0.0, model.accel_m_s2, model.jerk_m_s3)
+    plan = np.minimum(np.minimum(corner, after), cruise)
+    plan[-1] = 0.0
+    return np.asarray(plan)
+
+
+def _steady(speed_m_s: float, model: FlightModel) -> float:
+    return min(speed_m_s, model.max_speed_m_s) / (1.0 + model.integrator_leak)
+
+
+def _b(model: FlightModel) -> float:
+    return 4.0 * model.accel_m_s2 * model.accel_m_s2 / model.jerk_m_s3
+
+
+def _brake_time(v1: float, v2: float, model: FlightModel) -> float:
+    """Time PX4's limit takes from ``v1`` down to ``v2`` (closed form of its inverse)."""
+    v2 = max(v2, 1e-3)
+    v1 = max(v1, v2)
+    return (v1 - v2) / model.accel_m_s2 + _b(model) / (2.0 * model.accel_m_s2) * math.log(v1 / v2)
+
+
+def _brake_distance(v1: float, v2: float, model: FlightModel) -> float:
+    """Distance PX4's limit takes from ``v1`` down to ``v2``."""
+    v2 = max(v2, 0.0)
+    v1 = max(v1, v2)
+    return (v1 * v1 + _b(model) * v1 - v2 * v2 - _b(model) * v2) / (2.0 * model.accel_m_s2)
+
+
+# ---------------------------------------------------------------- the sequential model
+
+
+def _limit_distance(v: float, v_exit: float, model: FlightModel) -> float:
+    """Distance to the item at which PX4's limit allows ``v`` (inverse of
+    ``speed_from_distance`` above ``v_exit``)."""
+    return (v * v + _b(model) * v - v_exit * v_exit) / (2.0 * model.accel_m_s2)
+
+
+@dataclass(frozen=True)
+class _Brake:
+    """The vehicle slowing for an item: PX4's limit towards ``v_exit`` with the item
+    ``d_off`` beyond the switch, but never below ``v_floor`` (what the vehicle follows)."""
+
+    v_exit: float
+    d_off: float
+    v_floor: float
+    m: FlightModel
+
+    def speed(self, d: float) -> float:
+        """The speed allowed ``d`` before the switch."""
+        m = self.m
+        return max(speed_from_distance_at(d + self.d_off, self.v_exit, m.accel_m_s2, m.jerk_m_s3),
+                   self.v_floor)
+
+    @property
+    def floor_from(self) -> float:
+        """Distance before the switch below which the floor holds (0: never)."""
+        if self.v_floor <= self.v_exit:
+            return 0.0
+        return max(_limit_distance(self.v_floor, self.v_exit, self.m) - self.d_off, 0.0)
+
+    def time(self, d: float) -> float:
+        """Time from ``d`` before the switch to the switch."""
+        f = self.floor_from
+        vf = max(self.v_floor, 1e-3)
+        if d <= f:
+            return d / vf
+        return f / vf + _brake_time(self.speed(d), max(self.v_floor, self.speed(f)), self.m)
+
+    def distance_at_speed(self, v: float) -> float:
+        """Distance before the switch where the limit allows ``v`` (>= the floor's)."""
+        return max(_limit_distance(v, self.v_exit, self.m) - self.d_off, self.floor_from)
+
+
+@dataclass(frozen=True)
+class _Piece:
+    """One leg of the profile: the speed-up ``curve`` from ``t_start`` to ``t_junction``,
+    then ``brake`` (None: none) until the switch at ``t_end``."""
+
+    curve: _Curve
+    s_start: float
+    """Path distance where the leg starts [m]."""
+    s_curve0: float
+    """The curve's own distance at ``t_start`` [m]."""
+    t_start: float
+    t_junction: float
+    t_end: float
+    length: float
+    brake: _Brake | None
+
+
+def _flight(p: FloatArray, speed_m_s: float, radius: float, u0: float, first_speed: float,
+            model: FlightModel) -> tuple[list[_Piece], list[float], list[float]]:
+    """The profile of one path: its legs, the switch times and the switch speeds."""
+    k = len(p)
+    seg, turn, _, legs = _geometry(p, radius, model)
+    cruise = np.full(k, min(speed_m_s, model.max_speed_m_s))
+    if k >= 2:
+        cruise[1] = min(first_speed, model.max_speed_m_s)
+    plan = _planned_exit(seg, turn, radius, cruise, model)
+    cap = model.steady_speed_limit_m_s
+    curve = _Curve(u0, _steady(first_speed, model), cap, 0.0, 0.0, model)
+    times, speeds = [0.0], [u0]
+    pieces: list[_Piece] = []
+    t = 0.0
+    s_path = 0.0
+    d_off = radius + model.brake_offset_m
+    for j in range(1, k):
+        length = float(legs[j - 1])
+        s0 = curve.at(t)[1]
+        t_free = curve.time_at(s0 + length)
+        v_arr = curve.at(t_free)[0]
+        v_plan = speed_from_distance_at(d_off, float(plan[j]), model.accel_m_s2, model.jerk_m_s3)
+        if v_arr <= v_plan:  # no need to slow down: the speed-up goes on
+            pieces.append(_Piece(curve, s_path, s0, t, t_free, t_free, length, None))
+            t, v_end, braked = t_free, v_arr, False
+        else:
+            dip = 1.0 - math.exp(-_brake_time(v_arr, v_plan, model) / model.pass_lag_s)
+            brake = _Brake(float(plan[j]), d_off, v_arr - (v_arr - v_plan) * dip, model)
+            t_j = _junction(curve, brake, t, t_free, s0, length)
+            rest = max(length - (curve.at(t_j)[1] - s0), 0.0)
+            t_end = t_j + brake.time(rest)
+            pieces.append(_Piece(curve, s_path, s0, t, t_j, t_end, length, brake))
+            t, v_end, braked = t_end, brake.speed(0.0), True
+        times.append(t)
+        speeds.append(v_end)
+        s_path += length
+        if j < k - 1:
+            w_next = _steady(float(cruise[j + 1]), model)
+            apex = v_end * math.cos(float(turn[j]) / 2.0) ** model.turn_dip
+            if braked or apex < v_end - 0.05 or w_next != curve.w:
+                hold = model.turn_delay_s_per_rad * float(turn[j])
+                curve = _Curve(apex, w_next, cap, t, hold, model)
+    return pieces, times, speeds
+
+
+def _junction(curve: _Curve, brake: _Brake, lo: float, hi: float, s0: float,
+              length: float) -> float:
+    """Where the speed-up meets the braking limit: the root in [lo, hi] of the increasing
+    ``h(t) = flown(t) + braking distance(v_curve(t)) - length`` (safeguarded Newton)."""
+    m = curve.m
+    b = _b(m)
+
+    def h(t: float) -> tuple[float, float]:
+        v, d, a = curve.at(t)
+        db = brake.distance_at_speed(v)
+        slope = (2.0 * v + b) / (2.0 * m.accel_m_s2) if db > brake.floor_from else 0.0
+        return d - s0 + db - length, v + slope * a
+
+    if h(lo)[0] >= 0.0:
+        return lo
+    t = hi
+    for _ in range(40):
+        val, der = h(t)
+        if val >= 0.0:
+            hi = t
+        else:
+            lo = t
+        if hi - lo < 1e-5 or abs(val) < 1e-5:
+            break
+        t_n = t - val / der if der > 1e-9 else 0.5 * (lo + hi)
+        t = t_n if lo < t_n < hi else 0.5 * (lo + hi)
+    return t if abs(h(t)[0]) < 1e-4 else hi
+
+
+def _stop_time(v: float, distance: float) -> float:
+    """From the last switch to rest: slowing evenly over the remaining ``distance``."""
+    return 2.0 * distance / v if v > 1e-3 else 0.0
+
+
+# ---------------------------------------------------------------- the timed polyline
+
+
+def _path_polyline(p3: FloatArray, radius: float, model: FlightModel, tol_m: float,
+                   ) -> tuple[FloatArray, FloatArray]:
+    """The flown path as a polyline (corners as arcs, their chords within ``tol_m``) and the
+    path distance of each vertex, measured along the true arcs as the timing is."""
+    p = p3[:, :2]
+    seg, turn, cut, _ = _geometry(p, radius, model)
+    verts: list[FloatArray] = [p3[0]]
+    dist: list[float] = [0.0]
+    s_wp = 0.0  # path distance at the waypoint j of the plain polyline, less the arcs' savings
+    for j in range(1, len(p) - 1):
+        s_wp += float(seg[j - 1])
+        if cut[j] <= 1e-6 or turn[j] <= 1e-6:
+            verts.append(p3[j])
+            dist.append(s_wp)
+            continue
+        u_in = (p[j] - p[j - 1]) / seg[j - 1]
+        u_out = (p[j + 1] - p[j]) / seg[j]
+        a = p[j] - cut[j] * u_in
+        r = cut[j] / math.tan(turn[j] / 2.0)
+        arc = r * turn[j]
+        step = 2.0 * math.acos(max(-1.0, 1.0 - tol_m / r)) if r > tol_m else turn[j]
+        nseg = max(1, math.ceil(turn[j] / max(step, 1e-3)))
+        left = u_in[0] * u_out[1] - u_in[1] * u_out[0] > 0.0
+        normal = np.array([-u_in[1], u_in[0]]) if left else np.array([u_in[1], -u_in[0]])
+        centre = a + r * normal
+        start = math.atan2(a[1] - centre[1], a[0] - centre[0])
+        sign = 1.0 if left else -1.0
+        z = p3[j, 2]
+        s_a = s_wp - float(cut[j])
+        for i in range(nseg + 1):
+            ang = start + sign * turn[j] * i / nseg
+            verts.append(np.array([centre[0] + r * math.cos(ang), centre[1] + r * math.sin(ang),
+                                   z]))
+            dist.append(s_a + arc * i / nseg)
+        s_wp = s_a + arc - float(cut[j])  # as if the arc's end were cut[j] past the waypoint
+    s_wp += float(seg[-1])
+    verts.append(p3[-1])
+    dist.append(s_wp)
+    return np.array(verts), np.maximum.accumulate(np.array(dist))
+
+
+def _piece_samples(pc: _Piece, tol_m: float) -> tuple[list[float], list[float]]:
+    """(times, path distances) along one leg, dense enough for linear interpolation."""
+    m = pc.curve.m
+    ts: list[float] = []
+    ss: list[float] = []
+
+    def add(t: float, s: float) -> None:
+        ts.append(t)
+        ss.append(pc.s_start + min(max(s, 0.0), pc.length))
+
+    t = pc.t_start
+    while t < pc.t_junction:
+        _, d, a = pc.curve.at(t)
+        add(t, d - pc.s_curve0)
+        step = math.sqrt(8.0 * tol_m / max(abs(a), 1e-4))
+        # do not step over the curve's phase changes
+        c = pc.curve
+        marks = [c.t0 + c.hold, c.t0 + c.hold + m.ramp_delay_s,
+                 c.t0 + c.hold + m.ramp_delay_s + c.tf]
+        nxt = min([t + step] + [x for x in marks if x > t + 1e-6])
+        t = min(nxt, pc.t_junction)
+    _, d, _ = pc.curve.at(pc.t_junction)
+    add(pc.t_junction, d - pc.s_curve0)
+    if pc.brake is not None and pc.t_end > pc.t_junction + 1e-9:
+        rest = max(pc.length - (d - pc.s_curve0), 0.0)
+        br = pc.brake
+        v = br.speed(rest)
+        v_low = br.speed(0.0)
+        b = _b(m)
+        def decel(x: float) -> float:  # PX4's limit slows at v * 2a / (2v + b)
+            return max(x * 2.0 * m.accel_m_s2 / (2.0 * x + b), 0.05)
+
+        while v > v_low + 1e-6:  # steps of a * dt^2 / 8 = tol, at the step's slowest rate
+            lower = max(v - math.sqrt(8.0 * tol_m * decel(v)), v_low)
+            v = max(v - 0.9 * math.sqrt(8.0 * tol_m * decel(lower)), v_low)
+            dd = min(br.distance_at_speed(v), rest) if v > v_low + 1e-6 else br.floor_from
+            dd = min(dd, rest)
+            add(pc.t_end - br.time(dd), pc.length - dd)
+        add(pc.t_end, pc.length)
+    return ts, ss
+
+
+def predict(points: ArrayLike, speed_m_s: float, accept_radius_m: float = 2.0,
+            start_velocity: ArrayLike | None = None, model: FlightModel = DEFAULT_MODEL,
+            first_leg_speed_m_s: float | None = None, tol_m: float = 0.3) -> Prediction:
+    """How PX4 flies a mission: when it reaches each item, and where it is when.
+
+    Args:
+        points: ``(k, 3)`` (or ``(k, 2)``) ENU points [m]: point 0 is where the vehicle is at
+            the start command, the others the mission's items in order (one item at the
+            vehicle's position is reached at once).
+        speed_m_s: every item's speed [m/s].
+        accept_radius_m: every item's acceptance radius [m].
+        start_velocity: the vehicle's horizontal velocity at the start ``(2,)`` [m/s]; None:
+            from a hover.
+        model: the flight model.
+        first_leg_speed_m_s: the speed PX4 flies the first leg at (None: the item speed; see
+            the module's docstring).
+        tol_m: how far linear interpolation of the timed polyline may stray from the model's
+            continuous profile [m].
+
+    Returns:
+        The :class:`Prediction`, times since the start command.
+    """
+    p3 = np.asarray(points, dtype=np.float64)
+    if p3.ndim != 2 or p3.shape[0] < 1 or p3.shape[1] not in (2, 3):
+        raise ValueError(f"points must be (k, 2) or (k, 3), got shape {p3.shape}")
+    if p3.shape[1] == 2:
+        p3 = np.column_stack((p3, np.zeros(len(p3))))
+    if not (speed_m_s > 0.0 and accept_radius_m >= 0.0):
+        raise ValueError("speed_m_s must be > 0 and accept_radius_m >= 0")
+    first = speed_m_s if first_leg_speed_m_s is None else first_leg_speed_m_s
+    u0 = _start_speed(p3[:, :2], start_velocity)
+    pieces, times, speeds = _flight(p3[:, :2], speed_m_s, accept_radius_m, u0, first, model)
+    k = len(p3)
+    if k == 1:
+        t = np.array([0.0])
+        return Prediction(t, 0.0, t, p3.copy(), np.array([u0]))
+    # the error budget: 0.4 of it for the chords of the arcs, 0.6 for sampling the profile
+    poly, s_poly = _path_polyline(p3, accept_radius_m, model, 0.4 * tol_m)
+    tol_t = 0.6 * tol_m
+    ts: list[float] = []
+    ss: list[float] = []
+    for pc in pieces:
+        a, b = _piece_samples(pc, tol_t)
+        ts += a
+        ss += b
+    # after the last switch: slow down to rest at the last item
+    s_end = float(s_poly[-1])
+    rest = min(accept_radius_m, float(np.linalg.norm(p3[-1, :2] - p3[-2, :2])))
+    v_last = speeds[-1]
+    stop = times[-1] + _stop_time(v_last, rest)
+    n_stop = max(1, math.ceil((stop - times[-1]) / math.sqrt(8.0 * tol_t / max(
+        v_last / max(stop - times[-1], 1e-6), 1e-4))))
+    for i in range(1, n_stop + 1):
+        x = i / n_stop
+        ts.append(times[-1] + x * (stop - times[-1]))
+        ss.append(ss[-1] * 0.0 + (s_end - rest) + rest * (2.0 * x - x * x))
+    t_arr = np.array(ts)
+    s_arr = np.array(ss)
+    keep = np.concatenate(([True], np.diff(t_arr) > 1e-9))
+    t_arr, s_arr = t_arr[keep], np.maximum.accumulate(s_arr[keep])
+    # the geometric vertices of the path, at the times the profile passes them
+    inner = (s_poly > s_arr[0]) & (s_poly < s_arr[-1])
+    t_geo = np.interp(s_poly[inner], s_arr, t_arr)
+    t_all = np.union1d(t_arr, t_geo)
+    s_all = np.interp(t_all, t_arr, s_arr)
+    pts = np.column_stack([np.interp(s_all, s_poly, poly[:, i]) for i in range(3)])
+    return Prediction(np.array(times), float(stop), t_all, pts, np.array([*speeds[:-1], 0.0]))
+
+
+def _start_speed(p: FloatArray, start_velocity: ArrayLike | None) -> float:
+    """The start velocity's part along the first leg (a hover: 0)."""
+    if start_velocity is None:
+        return 0.0
+    v = np.asarray(start_velocity, dtype=np.float64)[:2]
+    if len(p) < 2:
+        return float(np.linalg.norm(v))
+    d = p[1] - p[0]
+    nd = float(np.linalg.norm(d))
+    if nd < 1e-6:
+        return float(np.linalg.norm(v))
+    return max(float(v @ d) / nd, 0.0)
+
+
+# ---------------------------------------------------------------- the batch
+
+
+def waypoint_times(paths: ArrayLike, speed_m_s: float, accept_radius_m: float = 2.0,
+                   start_velocity: ArrayLike | None = None, model: FlightModel = DEFAULT_MODEL,
+                   first_leg_speed_m_s: float | None = None) -> FloatArray:
+    """When each point of each path is reached, for a swarm of candidate paths at once.
+
+    The closed-form version of :func:`predict` for ``(n, k, 2)`` paths (the PSO cost): each
+    corner's arrival speed is taken as the steady speed, so the corners' losses add up leg by
+    leg without a loop over the paths.
+
+    Args:
+        paths: ``(n, k, 2)`` (or ``(k, 2)``) ENU points [m]; point 0 is where the vehicle is at
+            the start command, the others are the mission's items in order.
+        speed_m_s: every item's speed [m/s].
+        accept_radius_m: every item's acceptance radius [m].
+        start_velocity: the vehicle's horizontal velocity at the start ``(2,)`` [m/s]; None: a
+            hover.
+        model: the flight model.
+        first_leg_speed_m_s: the speed PX4 flies the first leg at (None: the item speed).
+
+    Returns:
+        ``(n, k)`` times [s] since the start command (0 for point 0).
+    """
+    p = np.asarray(paths, dtype=np.float64)[..., :2]
+    single = p.ndim == 2
+    if single:
+        p = p[None]
+    n, k = p.shape[0], p.shape[1]
+    out = np.zeros((n, k))
+    if k < 2:
+        return out[0] if single else out
+    m = model
+    r = accept_radius_m
+    first = speed_m_s if first_leg_speed_m_s is None else first_leg_speed_m_s
+    cap = m.steady_speed_limit_m_s
+    w_item = min(_steady(speed_m_s, m), cap)
+    w_first = min(_steady(first, m), cap)
+    d = np.diff(p, axis=1)
+    seg = np.linalg.norm(d, axis=2)  # (n, k-1)
+    turn = np.zeros((n, k))
+    if k >= 3:
+        nu, nw = seg[:, :-1], seg[:, 1:]
+        ok = (nu > 1e-3) & (nw > 1e-3)
+        cos = np.einsum("nki,nki->nk", d[:, :-1], d[:, 1:]) / np.where(ok, nu * nw, 1.0)
+        turn[:, 1:-1] = np.where(ok & (nu > r), np.arccos(np.clip(cos, -1.0, 1.0)), 0.0)
+    cut = np.zeros((n, k))
+    if k >= 3:
+        cut[:, 1:-1] = np.minimum(np.minimum(m.corner_cut * r, seg[:, :-1] / 2.0), seg[:, 1:] / 2.0)
+    half = turn / 2.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        arc = np.where(turn > 1e-6, cut * turn / np.where(half > 0.0, np.tan(half), 1.0),
+                       2.0 * cut)
+    back = np.minimum(r, seg)
+    legs = seg - back
+    if k >= 3:
+        legs[:, 1:] += back[:, :-1] - (2.0 * cut[:, 1:-1] - arc[:, 1:-1])
+    legs = np.maximum(legs, 0.0)  # (n, k-1): leg j-1 ends at point j's switch
+    w = np.full((n, k - 1), w_item)
+    w[:, 0] = w_first
+    cruise = np.full((n, k), min(speed_m_s, m.max_speed_m_s))
+    cruise[:, 1] = min(first, m.max_speed_m_s)
+    corner = turn_speed(turn, m.turn_gain * m.accel_m_s2, r)
+    after = np.zeros((n, k))
+    after[:, :-1] = speed_from_distance(seg, 0.0, m.accel_m_s2, m.jerk_m_s3)
+    plan = np.minimum(np.minimum(corner, after), cruise)
+    plan[:, -1] = 0.0
+    d_off = r + m.brake_offset_m
+    b = _b(m)
+    a = m.accel_m_s2
+    v_plan = speed_from_distance(d_off, plan, a, m.jerk_m_s3)  # (n, k) at each switch
+    # arrival at point j at the steady speed of the leg into it
+    w_arr = np.concatenate((np.full((n, 1), w_first), w), axis=1)  # index j: leg into j
+    braked = w_arr > v_plan
+    v_hi, v_lo = np.maximum(w_arr, v_plan), np.maximum(v_plan, 1e-3)
+    t_b = (v_hi - v_lo) / a + b / (2.0 * a) * np.log(v_hi / v_lo)
+    v_eff = np.where(braked, w_arr - (w_arr - v_plan) * (1.0 - np.exp(-t_b / m.pass_lag_s)),
+                     w_arr)
+    # time lost slowing from w to v_eff along the limit (floored at v_eff), versus cruising
+    v_lo2 = np.maximum(v_eff, 1e-3)
+    d_b = np.maximum((w_arr * w_arr + b * w_arr - v_lo2 * v_lo2 - b * v_lo2) / (2.0 * a), 0.0)
+    t_bb = (w_arr - v_lo2) / a + b / (2.0 * a) * np.log(np.maximum(w_arr, v_lo2) / v_lo2)
+    brake_loss = np.where(braked, t_bb - d_b / w_arr, 0.0)
+    # each leg starts a speed-up from the speed at its start (a hover or the corner's v_eff)
+    u = np.empty((n, k - 1))
+    u[:, 0] = _start_speed_batch(p, start_velocity)
+    apex = v_eff[:, 1:-1] * np.cos(turn[:, 1:-1] / 2.0) ** m.turn_dip
+    u[:, 1:] = apex
+    hold = np.zeros((n, k - 1))
+    hold[:, 1:] = m.turn_delay_s_per_rad * turn[:, 1:-1]
+    # a leg that did not need to slow down continues the speed-up it is in: its loss is the
+    # part of that speed-up's loss which falls on it (restart = where a speed-up begins)
+    restart = np.ones((n, k - 1), dtype=bool)
+    restart[:, 1:] = (braked[:, 1:-1] | (apex < v_eff[:, 1:-1] - 0.05)
+                      | (w[:, 1:] != w[:, :-1]))
+    idx = np.where(restart, np.arange(k - 1)[None, :], 0)
+    owner = np.maximum.accumulate(idx, axis=1)  # the leg whose speed-up each leg is in
+    s_cum = np.concatenate((np.zeros((n, 1)), np.cumsum(legs, axis=1)), axis=1)
+    rows = np.arange(n)[:, None]
+    s_from = s_cum[rows, owner]
+    u_own = u[rows, owner]
+    w_own = w[rows, owner]
+    hold_own = hold[rows, owner]
+
+    def lost(dist: FloatArray) -> FloatArray:
+        """Distance lost to the speed-up by the time ``dist`` is flown since it began."""
+        tau = dist / w_own
+        for _ in range(3):  # tau = (dist + lost(tau)) / w: a fixed point, fast to converge
+            tau = (dist + _lost(tau, u_own, w_own, hold_own, m)) / w_own
+        return _lost(tau, u_own, w_own, hold_own, m)
+
+    end_lost = lost(s_cum[:, 1:] - s_from)
+    start_lost = lost(s_cum[:, :-1] - s_from)
+    leg_time = (legs + end_lost - np.where(restart, 0.0, start_lost)) / w + brake_loss[:, 1:]
+    out[:, 1:] = np.cumsum(leg_time, axis=1)
+    return out[0] if single else out
+
+
+def _lost(tau: FloatArray, u: FloatArray, w: FloatArray, hold: FloatArray,
+          m: FlightModel) -> FloatArray:
+    """Distance a speed-up from ``u`` to ``w`` (after holding ``u`` for ``hold``) has lost
+    against flying at ``w``, ``tau`` after it began."""
+    c, td, tc = m.creep_share, m.ramp_delay_s, m.creep_time_s
+    dw = w - u
+    held = np.minimum(tau, hold)
+    tau = np.maximum(tau - hold, 0.0)
+    tf = np.maximum((1.0 - c) * np.abs(dw) / m.ramp_accel_m_s2, 1e-6)
+    x = np.maximum(tau - td, 0.0)
+    r1 = np.minimum(x, tf)
+    ramp_gain = r1 * r1 / (2.0 * tf) + np.maximum(x - tf, 0.0)
+    y = np.maximum(x - tf, 0.0)
+    creep_gain = y - tc * (1.0 - np.exp(-y / tc))
+    return np.asarray(dw * (held + tau - (1.0 - c) * ramp_gain - c * creep_gain))
+
+
+def _start_speed_batch(p: FloatArray, start_velocity: ArrayLike | None) -> FloatArray:
+    n = p.shape[0]
+    if start_velocity is None:
+        return np.zeros(n)
+    v = np.broadcast_to(np.asarray(start_velocity, dtype=np.float64)[..., :2], (n, 2))
+    d = p[:, 1] - p[:, 0]
+    nd = np.linalg.norm(d, axis=1)
+    along = np.einsum("ni,ni->n", v, d) / np.where(nd > 1e-6, nd, 1.0)
+    return np.asarray(np.where(nd > 1e-6, np.maximum(along, 0.0), np.linalg.norm(v, axis=1)))
+
+
+# ---------------------------------------------------------------- take-off
+
+
+def predict_takeoff(altitude_m: float, model: FlightModel = DEFAULT_MODEL,
+                    armed_before_s: float = 0.0) -> TakeoffPrediction:
+    """A mission started on the ground, armed together with the start (or ``armed_before_s``
+    earlier): the spool-up and take-off ramp, the climb at MPC_TKO_SPEED below
+    MPC_LAND_ALT1, then at MPC_Z_V_AUTO_UP, slowing into the altitude along PX4's limit.
+
+    Args:
+        altitude_m: the first item's height above the take-off point [m].
+        model: the flight model.
+        armed_before_s: how long before the start command the vehicle was armed [s].
+    """
+    m = model
+    spool = min(1.0, m.takeoff_delay_s)
+    start = max(m.takeoff_delay_s - spool, m.takeoff_delay_s - armed_before_s)
+    slow_v = m.takeoff_speed_m_s
+    ramp_a = slow_v / 3.0  # MPC_TKO_SPEED / MPC_TKO_RAMP_T
+    ts: list[float] = [0.0, start]
+    zs: list[float] = [0.0, 0.0]
+    t, z, v = start, 0.0, 0.0
+    dt = 0.1
+    accept = max(altitude_m - m.alt_accept_m, 0.0)
+    reached = math.nan
+    while z < altitude_m - 0.05 and t < start + 600.0:
+        slow = z < m.takeoff_slow_alt_m
+        cap = slow_v if slow else m.climb_m_s
+        acc = ramp_a if slow else m.climb_accel_m_s2
+        v_lim = min(cap, speed_from_distance_at(altitude_m - z, 0.0, m.climb_accel_m_s2,
+                                                m.jerk_m_s3))
+        v = min(v + acc * dt, v_lim) if v < v_lim else v_lim
+        z += v * dt
+        t += dt
+        ts.append(t)
+        zs.append(min(z, altitude_m))
+        if math.isnan(reached) and z >= accept:
+            reached = t + m.vert_lag_s
+    ts_arr = np.array(ts) + np.concatenate(([0.0, 0.0], np.full(len(ts) - 2, m.vert_lag_s)))
+    return TakeoffPrediction(start, float(reached), ts_arr, np.array(zs))
