@@ -48,6 +48,28 @@ def _schedule(text: str) -> tuple[float, float]:
     return at, dur
 
 
+def _factor(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--speed-factor: expected a positive number, got {text!r}") from None
+    if not (0.1 <= v <= 3.0):
+        raise argparse.ArgumentTypeError(f"--speed-factor: must be 0.1..3, got {text!r}")
+    return v
+
+
+def _wind(text: str) -> tuple[float, float]:
+    try:
+        speed, heading = (float(v) for v in text.split("@"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--wind: expected SPEED_M_S@FROM_DEG, got {text!r}") from None
+    if not (0.0 <= speed <= 30.0 and math.isfinite(heading)):
+        raise argparse.ArgumentTypeError(f"--wind: speed must be 0..30 m/s, got {text!r}")
+    return speed, heading
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``swarmplan-vehicle`` argument parser."""
     p = argparse.ArgumentParser(
@@ -81,6 +103,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="answer the first mission upload with MISSION_ACK ERROR")
     p.add_argument("--timeout-next-upload", action="store_true",
                    help="leave the first mission upload unanswered")
+    p.add_argument("--speed-factor", type=_factor, default=1.0, metavar="F",
+                   help="timing fault: fly F times the commanded speed (e.g. 0.85, 1.10)")
+    p.add_argument("--wind", type=_wind, metavar="SPEED_M_S@FROM_DEG",
+                   help="timing fault: a steady wind, e.g. 6@270 (6 m/s from the west)")
     p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     return p
 
@@ -135,6 +161,10 @@ async def _amain(args: argparse.Namespace, config: VehicleConfig) -> int:
             vehicle.reject_next_upload()
         if args.timeout_next_upload:
             vehicle.timeout_next_upload()
+        if args.speed_factor != 1.0:
+            vehicle.set_speed_factor(args.speed_factor)
+        if args.wind is not None:
+            vehicle.set_wind(*args.wind)
         for at, dur in args.silence:
             loop.call_later(at, vehicle.silence, dur)
         for at in args.gps_loss:

@@ -210,11 +210,33 @@ class Vehicle:
         """Fault: set the remaining battery charge [%]."""
         self._state = flight.set_battery(self._state, pct)
 
+    def set_speed_factor(self, factor: float) -> None:
+        """Fault: the airframe flies ``factor`` times its commanded speed (e.g. 0.85, 1.10)."""
+        self._state = flight.set_disturbance(
+            self._state, replace(self._state.disturbance, speed_factor=factor))
+
+    def set_wind(self, speed_m_s: float, from_deg: float) -> None:
+        """Fault: a steady wind of ``speed_m_s`` blowing from ``from_deg`` (clockwise from
+        north, as meteorologists give it)."""
+        if not (speed_m_s >= 0.0 and math.isfinite(speed_m_s) and math.isfinite(from_deg)):
+            raise ValueError(f"wind: expected a speed >= 0 and a heading, got {speed_m_s}, "
+                             f"{from_deg}")
+        towards = math.radians(from_deg + 180.0)
+        self._state = flight.set_disturbance(self._state, replace(
+            self._state.disturbance, wind_east_m_s=speed_m_s * math.sin(towards),
+            wind_north_m_s=speed_m_s * math.cos(towards)))
+
+    def place(self, east_m: float, north_m: float, up_m: float) -> None:
+        """Test knob: put the vehicle, armed, hovering in HOLD at a point (its controller at
+        rest), as if it had flown there."""
+        self._state = flight.place(self._state, (east_m, north_m, up_m))
+
     def control(self, line: str) -> str:
         """Apply a text fault command; returns ``ok`` or an error naming the usage.
 
         Commands: ``silence SECONDS``, ``reject-upload [MAV_MISSION_RESULT]``,
-        ``timeout-upload``, ``gps lost|ok``, ``battery PCT``, ``status``.
+        ``timeout-upload``, ``gps lost|ok``, ``battery PCT``, ``speed-factor F``,
+        ``wind SPEED_M_S FROM_DEG``, ``place EAST_M NORTH_M UP_M``, ``status``.
         """
         words = line.split()
         try:
@@ -228,16 +250,28 @@ class Vehicle:
                 self.set_gps(words[1] == "ok")
             elif words[:1] == ["battery"] and len(words) == 2:
                 self.set_battery(float(words[1]))
+            elif words[:1] == ["speed-factor"] and len(words) == 2:
+                self.set_speed_factor(float(words[1]))
+            elif words[:1] == ["wind"] and len(words) == 3:
+                self.set_wind(float(words[1]), float(words[2]))
+            elif words[:1] == ["place"] and len(words) == 4:
+                self.place(float(words[1]), float(words[2]), float(words[3]))
             elif words == ["status"]:
                 s = self._state
+                d = s.disturbance
                 return (f"mode={s.mode.name} armed={int(s.armed)} landed={s.landed.name} "
                         f"mission={s.mission_state.name} seq={s.current_seq} "
-                        f"up_m={s.body.up_m:.1f} battery={s.battery_pct:.0f}")
+                        f"up_m={s.body.up_m:.1f} battery={s.battery_pct:.0f} t_s={s.t_s:.2f} "
+                        f"started_t_s={s.started_at_s:.2f} "
+                        f"east_m={s.body.east_m:.2f} north_m={s.body.north_m:.2f} "
+                        f"speed_factor={d.speed_factor:g} "
+                        f"wind_m_s={math.hypot(d.wind_east_m_s, d.wind_north_m_s):g}")
             else:
                 raise ValueError(line)
         except ValueError:
             return ("error: expected one of: silence SECONDS | reject-upload [CODE] | "
-                    "timeout-upload | gps lost|ok | battery PCT | status")
+                    "timeout-upload | gps lost|ok | battery PCT | speed-factor F | "
+                    "wind SPEED_M_S FROM_DEG | place EAST_M NORTH_M UP_M | status")
         return "ok"
 
     async def start(self) -> None:
