@@ -24,7 +24,9 @@ The chain it describes, in PX4's own terms:
    has to build up the drag compensation on every acceleration (the slow creep to cruise), and
    the tilt limit caps the steady speed below 10 m/s.
 
-The speed rule is vectorised over any leading axes (a particle swarm ``(n, k, 2)`` in one call).
+This module holds the model and PX4's speed rule on floats (the simulated vehicle evaluates it
+every control step and does not load numpy); :mod:`planners.flight_rules` is the same rule
+vectorised over any leading axes (a particle swarm ``(n, k, 2)`` in one call).
 """
 
 from __future__ import annotations
@@ -32,21 +34,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
-from numpy.typing import ArrayLike
-
-from planners.geometry import FloatArray
-
 __all__ = [
     "DEFAULT_MODEL",
     "FlightModel",
-    "entry_speed",
-    "passing_speeds",
-    "speed_from_distance",
     "speed_from_distance_at",
-    "speed_limit",
     "speed_limit_at",
-    "turn_speed",
 ]
 
 
@@ -86,9 +78,9 @@ class FlightModel:
     """MPC_XY_P: velocity setpoint per metre of position error [1/s]."""
     vel_p_per_s: float = 1.8
     """MPC_XY_VEL_P_ACC: acceleration per m/s of velocity error [1/s]."""
-    vel_i_per_s2: float = 0.30
-    """*fitted* Effective MPC_XY_VEL_I_ACC (PX4: 0.4): the velocity integrator's gain that
-    reproduces the recorded creep to cruise speed [1/s^2]."""
+    vel_i_per_s2: float = 0.4
+    """MPC_XY_VEL_I_ACC: acceleration per m/s of integrated velocity error [1/s^2]. With the
+    drag, this integrator is what takes 20 s to bring the vehicle up to its cruise speed."""
     vel_d: float = 0.2
     """MPC_XY_VEL_D_ACC: acceleration per m/s^2 of measured acceleration [-]."""
     integrator_leak: float = 0.02
@@ -100,7 +92,7 @@ class FlightModel:
     # --- the airframe (SIH quadx)
     drag_per_s: float = 1.0
     """SIH_KDV / SIH_MASS: linear drag, deceleration per m/s of airspeed [1/s]."""
-    tilt_accel_m_s2: float = 9.6
+    tilt_accel_m_s2: float = 9.62
     """*fitted* The largest horizontal acceleration at the tilt limit, about
     g * tan(MPC_TILTMAX_AIR = 45 deg): with the drag it caps the steady speed at
     ``tilt_accel / drag`` (a commanded 10 or 11 m/s holds 9.6-9.8) [m/s^2]."""
@@ -112,7 +104,7 @@ class FlightModel:
     hold for this step [s]."""
 
     # --- vertical and take-off
-    takeoff_delay_s: float = 4.0
+    takeoff_delay_s: float = 4.45
     """*fitted* From arming in MISSION mode to the start of the climb: COM_SPOOLUP_TIME (1 s)
     and the take-off ramp MPC_TKO_RAMP_T (3 s) [s]."""
     takeoff_speed_m_s: float = 1.5
@@ -131,32 +123,32 @@ class FlightModel:
     """*fitted* Time constant of the height's response to its setpoint [s]."""
 
     # --- the predictor's constants (planners.flight_predict), fitted to the simulated chain
-    ramp_delay_s: float = 0.5
+    ramp_delay_s: float = 0.23
     """*fitted* From a change of target (the start command, a corner) to the vehicle speeding
     up: PX4's mode switch and the attitude response [s]."""
-    ramp_accel_m_s2: float = 2.2
+    ramp_accel_m_s2: float = 1.5
     """*fitted* The vehicle's acceleration while the setpoint pulls it up to speed: below
     MPC_ACC_HOR because it lags the setpoint and the drag grows with the speed [m/s^2]."""
-    creep_share: float = 0.22
+    creep_share: float = 0.3
     """*fitted* Share of a speed step that the vehicle gains only slowly, as the velocity
     integrator builds up the drag compensation [-]."""
-    creep_time_s: float = 8.0
+    creep_time_s: float = 3.6
     """*fitted* Time constant of that slow part [s]."""
-    brake_offset_m: float = 0.0
+    brake_offset_m: float = 2.75
     """*fitted* The vehicle brakes for an item as if it were this much farther than it is:
     it lags its setpoint (positive: brakes later) [m]."""
-    pass_lag_s: float = 0.8
+    pass_lag_s: float = 0.3
     """*fitted* The vehicle follows a dip of the setpoint's speed with about this time
     constant, so a short dip (a gentle corner at a small acceptance radius) slows it down only
     partly [s]."""
-    turn_delay_s_per_rad: float = 0.8
+    turn_delay_s_per_rad: float = 1.88
     """*fitted* After a corner that slowed it down, the vehicle turns this long per radian of
     turn before it speeds up again [s/rad]."""
-    turn_dip: float = 1.0
+    turn_dip: float = 1.95
     """*fitted* In a corner the speed dips to ``cos(turn / 2) ** turn_dip`` of the speed at
     the switch: the smoother swings each axis' velocity over at MPC_ACC_HOR, so the velocity
     vector cuts across the turn [-]."""
-    corner_cut: float = 0.8
+    corner_cut: float = 0.9
     """*fitted* The flown corner is a circle tangent to both legs this many acceptance radii
     from the item (PX4 switches to the next item at the radius and turns from there) [-]."""
 
@@ -187,12 +179,12 @@ DEFAULT_MODEL = FlightModel()
 """PX4 main with default parameters on the SIH quadx airframe, as recorded."""
 
 
-def _arr(x: ArrayLike) -> FloatArray:
-    return np.asarray(x, dtype=np.float64)
+# ---------------------------------------------------------------- PX4's speed rule on floats
+# planners.flight_rules has the same rule on arrays; a property test holds the two equal.
 
 
-def speed_from_distance(distance_m: ArrayLike, final_speed_m_s: ArrayLike, accel_m_s2: float,
-                        jerk_m_s3: float) -> FloatArray:
+def speed_from_distance_at(distance_m: float, final_speed_m_s: float, accel_m_s2: float,
+                           jerk_m_s3: float) -> float:
     """The largest speed from which a vehicle slows to ``final_speed_m_s`` within
     ``distance_m`` (PX4 ``TrajMath.hpp`` ``computeMaxSpeedFromDistance``) [m/s].
 
@@ -200,103 +192,6 @@ def speed_from_distance(distance_m: ArrayLike, final_speed_m_s: ArrayLike, accel
     (the time to swing the acceleration round at jerk ``j``), which gives
     ``v**2 + (4 a**2 / j) v = 2 a d + v_f**2``; the result is never below ``v_f``.
     """
-    d = np.maximum(_arr(distance_m), 0.0)
-    vf = _arr(final_speed_m_s)
-    b = 4.0 * accel_m_s2 * accel_m_s2 / jerk_m_s3
-    v = 0.5 * (-b + np.sqrt(b * b + 4.0 * (2.0 * accel_m_s2 * d + vf * vf)))
-    return np.asarray(np.maximum(v, vf))
-
-
-def turn_speed(turn_rad: ArrayLike, accel_m_s2: float, radius_m: ArrayLike) -> FloatArray:
-    """The speed PX4 plans for a corner that turns by ``turn_rad`` [m/s].
-
-    PX4 (``computeMaxSpeedInWaypoint``) fits a circle tangent to both legs at the acceptance
-    radius ``R`` and allows a centripetal acceleration ``a`` on it: ``v = sqrt(a R tan(alpha/2))``
-    with ``alpha = pi - turn`` the angle between the legs. A straight line allows any speed
-    (PX4 clamps alpha just below pi; here the result is infinite), a U-turn none.
-    """
-    alpha = np.pi - np.clip(_arr(turn_rad), 0.0, np.pi)
-    with np.errstate(over="ignore", invalid="ignore"):
-        tan_half = np.where(alpha >= np.pi - 1e-9, np.inf, np.tan(alpha / 2.0))
-        return np.asarray(np.sqrt(accel_m_s2 * _arr(radius_m) * tan_half))
-
-
-def _turn_angle(a: FloatArray, b: FloatArray, c: FloatArray) -> FloatArray:
-    """Turn [rad] at ``b`` from the direction a->b to b->c; 0 where a leg has no length."""
-    u = b - a
-    w = c - b
-    nu = np.linalg.norm(u, axis=-1)
-    nw = np.linalg.norm(w, axis=-1)
-    ok = (nu > 1e-3) & (nw > 1e-3)
-    cos = np.einsum("...i,...i->...", u, w) / np.where(ok, nu * nw, 1.0)
-    return np.where(ok, np.arccos(np.clip(cos, -1.0, 1.0)), 0.0)
-
-
-def entry_speed(start: ArrayLike, target: ArrayLike, nxt: ArrayLike, exit_speed_m_s: ArrayLike,
-                radius_m: ArrayLike, cruise_m_s: ArrayLike,
-                model: FlightModel = DEFAULT_MODEL) -> FloatArray:
-    """The largest speed at ``start`` on the way to ``target``, then ``nxt`` (PX4
-    ``TrajectoryConstraints.hpp`` ``computeStartXYSpeedFromWaypoints``) [m/s].
-
-    The speed allowed at ``target`` is the corner speed (:func:`turn_speed` with
-    MPC_XY_TRAJ_P * MPC_ACC_HOR and the target's acceptance radius), capped by ``exit_speed``
-    (what is allowed after it) and the cruise speed; it is 0 when ``nxt`` is ``target`` or
-    within the acceptance radius of it (stop there). Points are ``(..., 2)`` [m], broadcast.
-    """
-    s, t, n = _arr(start)[..., :2], _arr(target)[..., :2], _arr(nxt)[..., :2]
-    r = _arr(radius_m)
-    cruise = np.minimum(_arr(cruise_m_s), model.max_speed_m_s)
-    d_next = np.linalg.norm(t - n, axis=-1)
-    corner = turn_speed(_turn_angle(s, t, n), model.turn_gain * model.accel_m_s2, r)
-    at_target = np.minimum(np.minimum(corner, _arr(exit_speed_m_s)), cruise)
-    at_target = np.where((d_next > 1e-3) & (d_next >= r), at_target, 0.0)
-    d = np.linalg.norm(s - t, axis=-1)
-    return np.asarray(np.minimum(cruise, speed_from_distance(d, at_target, model.accel_m_s2,
-                                                             model.jerk_m_s3)))
-
-
-def speed_limit(position: ArrayLike, target: ArrayLike, nxt: ArrayLike, radius_m: ArrayLike,
-                cruise_m_s: ArrayLike, model: FlightModel = DEFAULT_MODEL) -> FloatArray:
-    """The speed PX4's setpoint may have at ``position`` flying to ``target`` then ``nxt``
-    (``computeXYSpeedFromWaypoints<3>``): it looks two waypoints ahead, and plans to stop at
-    ``nxt`` (the navigator's triplet holds no more) [m/s]."""
-    exit_speed = entry_speed(target, nxt, nxt, 0.0, radius_m, cruise_m_s, model)
-    return entry_speed(position, target, nxt, exit_speed, radius_m, cruise_m_s, model)
-
-
-def passing_speeds(points: ArrayLike, cruise_m_s: ArrayLike, radius_m: ArrayLike,
-                   model: FlightModel = DEFAULT_MODEL) -> FloatArray:
-    """The speed PX4 plans at each vertex of polylines ``(..., k, 2)`` [m/s], ``(..., k)``.
-
-    Vertex 0 is the start (its speed is not planned: 0 here) and the last vertex a stop (0);
-    every other vertex gets the corner speed for its turn, capped by the speed from which the
-    vehicle can still stop at the vertex after it, and by the cruise speed.
-    """
-    p = _arr(points)[..., :2]
-    k = p.shape[-2]
-    out = np.zeros(p.shape[:-1])
-    if k < 3:
-        return out
-    prev, here, nxt = p[..., :-2, :], p[..., 1:-1, :], p[..., 2:, :]
-    cruise = _arr(cruise_m_s)[..., None] if np.ndim(cruise_m_s) else _arr(cruise_m_s)
-    radius = _arr(radius_m)[..., None] if np.ndim(radius_m) else _arr(radius_m)
-    exit_speed = entry_speed(here, nxt, nxt, 0.0, radius, cruise, model)
-    corner = turn_speed(_turn_angle(prev, here, nxt), model.turn_gain * model.accel_m_s2, radius)
-    v = np.minimum(np.minimum(corner, exit_speed), np.minimum(cruise, model.max_speed_m_s))
-    d_next = np.linalg.norm(nxt - here, axis=-1)
-    out[..., 1:-1] = np.where(d_next >= radius, v, 0.0)
-    return out
-
-
-# ---------------------------------------------------------------- the same rule on floats
-# The simulated vehicle evaluates the rule every control step for one vehicle: these are the
-# functions above on Python floats (numpy's per-call overhead would dominate). A property test
-# holds the two versions equal.
-
-
-def speed_from_distance_at(distance_m: float, final_speed_m_s: float, accel_m_s2: float,
-                           jerk_m_s3: float) -> float:
-    """:func:`speed_from_distance` for one distance [m/s]."""
     d = max(distance_m, 0.0)
     b = 4.0 * accel_m_s2 * accel_m_s2 / jerk_m_s3
     v = 0.5 * (-b + math.sqrt(b * b + 4.0 * (2.0 * accel_m_s2 * d
@@ -330,7 +225,12 @@ def _entry_speed_at(sx: float, sy: float, tx: float, ty: float, nx: float, ny: f
 def speed_limit_at(x_m: float, y_m: float, target_x_m: float, target_y_m: float,
                    next_x_m: float, next_y_m: float, radius_m: float, cruise_m_s: float,
                    model: FlightModel = DEFAULT_MODEL) -> float:
-    """:func:`speed_limit` for one position (east, north) [m/s]."""
+    """The speed PX4's setpoint may have at ``(x, y)`` flying to the target, then the next
+    item (``computeXYSpeedFromWaypoints<3>``): it looks two waypoints ahead and plans to stop
+    at the next (the navigator's triplet holds no more). The speed at the target is its
+    corner speed (a circle tangent to both legs at the acceptance radius, MPC_XY_TRAJ_P *
+    MPC_ACC_HOR centripetal), capped by the cruise speed and by a stop at the next item; 0
+    when the next item is within the acceptance radius of the target [m/s]."""
     cruise = min(cruise_m_s, model.max_speed_m_s)
     exit_speed = _entry_speed_at(target_x_m, target_y_m, next_x_m, next_y_m, next_x_m, next_y_m,
                                  0.0, radius_m, cruise, model)

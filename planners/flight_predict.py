@@ -47,13 +47,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from planners.flight_model import (
-    DEFAULT_MODEL,
-    FlightModel,
-    speed_from_distance,
-    speed_from_distance_at,
-    turn_speed,
-)
+from planners.flight_model import DEFAULT_MODEL, FlightModel, speed_from_distance_at
+from planners.flight_rules import speed_from_distance, turn_speed
 from planners.geometry import FloatArray
 
 __all__ = [
@@ -171,11 +166,11 @@ class _Curve:
         """(speed, distance since ``t0``, acceleration) at time ``t``."""
         dt = t - self.t0
         if dt <= self.hold:
-            return self.u, self.u * max(dt, 0.0), 0.0
+            return self.u, (self.u * dt if dt > 0.0 else 0.0), 0.0
         tau = dt - self.hold
         if tau <= self.tau_cap:
             v, s, a = self._raw(tau)
-            return min(v, self.cap), self.u * self.hold + s, a
+            return (v if v < self.cap else self.cap), self.u * self.hold + s, a
         return self.cap, self.u * self.hold + self.s_cap + self.cap * (tau - self.tau_cap), 0.0
 
     def time_at(self, s: float) -> float:
@@ -284,28 +279,31 @@ def _limit_distance(v: float, v_exit: float, model: FlightModel) -> float:
     return (v * v + _b(model) * v - v_exit * v_exit) / (2.0 * model.accel_m_s2)
 
 
-@dataclass(frozen=True)
 class _Brake:
     """The vehicle slowing for an item: PX4's limit towards ``v_exit`` with the item
     ``d_off`` beyond the switch, but never below ``v_floor`` (what the vehicle follows)."""
 
-    v_exit: float
-    d_off: float
-    v_floor: float
-    m: FlightModel
+    __slots__ = ("a", "b", "d_off", "floor_from", "j", "v_exit", "v_floor")
+
+    def __init__(self, v_exit: float, d_off: float, v_floor: float, m: FlightModel) -> None:
+        self.v_exit, self.d_off, self.v_floor = v_exit, d_off, v_floor
+        self.a, self.j, self.b = m.accel_m_s2, m.jerk_m_s3, _b(m)
+        self.floor_from = 0.0
+        if v_floor > v_exit:
+            self.floor_from = max(self._limit_distance(v_floor) - d_off, 0.0)
+
+    def _limit_distance(self, v: float) -> float:
+        return (v * v + self.b * v - self.v_exit * self.v_exit) / (2.0 * self.a)
 
     def speed(self, d: float) -> float:
         """The speed allowed ``d`` before the switch."""
-        m = self.m
-        return max(speed_from_distance_at(d + self.d_off, self.v_exit, m.accel_m_s2, m.jerk_m_s3),
-                   self.v_floor)
-
-    @property
-    def floor_from(self) -> float:
-        """Distance before the switch below which the floor holds (0: never)."""
-        if self.v_floor <= self.v_exit:
-            return 0.0
-        return max(_limit_distance(self.v_floor, self.v_exit, self.m) - self.d_off, 0.0)
+        b, ve = self.b, self.v_exit
+        x = d + self.d_off
+        v = 0.5 * (-b + math.sqrt(b * b + 4.0 * (2.0 * self.a * (x if x > 0.0 else 0.0)
+                                                  + ve * ve)))
+        if v < ve:
+            v = ve
+        return v if v > self.v_floor else self.v_floor
 
     def time(self, d: float) -> float:
         """Time from ``d`` before the switch to the switch."""
@@ -313,11 +311,14 @@ class _Brake:
         vf = max(self.v_floor, 1e-3)
         if d <= f:
             return d / vf
-        return f / vf + _brake_time(self.speed(d), max(self.v_floor, self.speed(f)), self.m)
+        v1 = self.speed(d)
+        v2 = max(self.v_floor, self.speed(f), 1e-3)
+        v1 = max(v1, v2)
+        return f / vf + (v1 - v2) / self.a + self.b / (2.0 * self.a) * math.log(v1 / v2)
 
     def distance_at_speed(self, v: float) -> float:
         """Distance before the switch where the limit allows ``v`` (>= the floor's)."""
-        return max(_limit_distance(v, self.v_exit, self.m) - self.d_off, self.floor_from)
+        return max(self._limit_distance(v) - self.d_off, self.floor_from)
 
 
 @dataclass(frozen=True)
@@ -337,15 +338,19 @@ class _Piece:
     brake: _Brake | None
 
 
-def _flight(p: FloatArray, speed_m_s: float, radius: float, u0: float, first_speed: float,
+_Geometry = tuple[FloatArray, FloatArray, FloatArray, FloatArray]
+
+
+def _flight(geo: _Geometry, speed_m_s: float, radius: float, u0: float, first_speed: float,
             model: FlightModel) -> tuple[list[_Piece], list[float], list[float]]:
     """The profile of one path: its legs, the switch times and the switch speeds."""
-    k = len(p)
-    seg, turn, _, legs = _geometry(p, radius, model)
+    seg, turn_a, _, legs_a = geo
+    k = len(turn_a)
     cruise = np.full(k, min(speed_m_s, model.max_speed_m_s))
     if k >= 2:
         cruise[1] = min(first_speed, model.max_speed_m_s)
-    plan = _planned_exit(seg, turn, radius, cruise, model)
+    plan_a = _planned_exit(seg, turn_a, radius, cruise, model)
+    plan, turn, legs, cruise_l = plan_a.tolist(), turn_a.tolist(), legs_a.tolist(), cruise.tolist()
     cap = model.steady_speed_limit_m_s
     curve = _Curve(u0, _steady(first_speed, model), cap, 0.0, 0.0, model)
     times, speeds = [0.0], [u0]
@@ -354,17 +359,17 @@ def _flight(p: FloatArray, speed_m_s: float, radius: float, u0: float, first_spe
     s_path = 0.0
     d_off = radius + model.brake_offset_m
     for j in range(1, k):
-        length = float(legs[j - 1])
+        length = legs[j - 1]
         s0 = curve.at(t)[1]
         t_free = curve.time_at(s0 + length)
         v_arr = curve.at(t_free)[0]
-        v_plan = speed_from_distance_at(d_off, float(plan[j]), model.accel_m_s2, model.jerk_m_s3)
+        v_plan = speed_from_distance_at(d_off, plan[j], model.accel_m_s2, model.jerk_m_s3)
         if v_arr <= v_plan:  # no need to slow down: the speed-up goes on
             pieces.append(_Piece(curve, s_path, s0, t, t_free, t_free, length, None))
             t, v_end, braked = t_free, v_arr, False
         else:
             dip = 1.0 - math.exp(-_brake_time(v_arr, v_plan, model) / model.pass_lag_s)
-            brake = _Brake(float(plan[j]), d_off, v_arr - (v_arr - v_plan) * dip, model)
+            brake = _Brake(plan[j], d_off, v_arr - (v_arr - v_plan) * dip, model)
             t_j = _junction(curve, brake, t, t_free, s0, length)
             rest = max(length - (curve.at(t_j)[1] - s0), 0.0)
             t_end = t_j + brake.time(rest)
@@ -374,10 +379,10 @@ def _flight(p: FloatArray, speed_m_s: float, radius: float, u0: float, first_spe
         speeds.append(v_end)
         s_path += length
         if j < k - 1:
-            w_next = _steady(float(cruise[j + 1]), model)
-            apex = v_end * math.cos(float(turn[j]) / 2.0) ** model.turn_dip
+            w_next = _steady(cruise_l[j + 1], model)
+            apex = v_end * math.cos(turn[j] / 2.0) ** model.turn_dip
             if braked or apex < v_end - 0.05 or w_next != curve.w:
-                hold = model.turn_delay_s_per_rad * float(turn[j])
+                hold = model.turn_delay_s_per_rad * turn[j]
                 curve = _Curve(apex, w_next, cap, t, hold, model)
     return pieces, times, speeds
 
@@ -386,13 +391,12 @@ def _junction(curve: _Curve, brake: _Brake, lo: float, hi: float, s0: float,
               length: float) -> float:
     """Where the speed-up meets the braking limit: the root in [lo, hi] of the increasing
     ``h(t) = flown(t) + braking distance(v_curve(t)) - length`` (safeguarded Newton)."""
-    m = curve.m
-    b = _b(m)
+    b, two_a, floor = brake.b, 2.0 * brake.a, brake.floor_from
 
     def h(t: float) -> tuple[float, float]:
         v, d, a = curve.at(t)
         db = brake.distance_at_speed(v)
-        slope = (2.0 * v + b) / (2.0 * m.accel_m_s2) if db > brake.floor_from else 0.0
+        slope = (2.0 * v + b) / two_a if db > floor else 0.0
         return d - s0 + db - length, v + slope * a
 
     if h(lo)[0] >= 0.0:
@@ -419,87 +423,95 @@ def _stop_time(v: float, distance: float) -> float:
 # ---------------------------------------------------------------- the timed polyline
 
 
-def _path_polyline(p3: FloatArray, radius: float, model: FlightModel, tol_m: float,
+def _path_polyline(p3: FloatArray, geo: _Geometry, tol_m: float,
                    ) -> tuple[FloatArray, FloatArray]:
     """The flown path as a polyline (corners as arcs, their chords within ``tol_m``) and the
     path distance of each vertex, measured along the true arcs as the timing is."""
-    p = p3[:, :2]
-    seg, turn, cut, _ = _geometry(p, radius, model)
-    verts: list[FloatArray] = [p3[0]]
+    pts = p3.tolist()
+    seg, turn, cut = geo[0].tolist(), geo[1].tolist(), geo[2].tolist()
+    verts: list[list[float]] = [pts[0]]
     dist: list[float] = [0.0]
     s_wp = 0.0  # path distance at the waypoint j of the plain polyline, less the arcs' savings
-    for j in range(1, len(p) - 1):
-        s_wp += float(seg[j - 1])
+    for j in range(1, len(pts) - 1):
+        s_wp += seg[j - 1]
         if cut[j] <= 1e-6 or turn[j] <= 1e-6:
-            verts.append(p3[j])
+            verts.append(pts[j])
             dist.append(s_wp)
             continue
-        u_in = (p[j] - p[j - 1]) / seg[j - 1]
-        u_out = (p[j + 1] - p[j]) / seg[j]
-        a = p[j] - cut[j] * u_in
+        (x0, y0, _), (x1, y1, z), (x2, y2, _) = pts[j - 1], pts[j], pts[j + 1]
+        uix, uiy = (x1 - x0) / seg[j - 1], (y1 - y0) / seg[j - 1]
+        uox, uoy = (x2 - x1) / seg[j], (y2 - y1) / seg[j]
+        ax, ay = x1 - cut[j] * uix, y1 - cut[j] * uiy
         r = cut[j] / math.tan(turn[j] / 2.0)
         arc = r * turn[j]
         step = 2.0 * math.acos(max(-1.0, 1.0 - tol_m / r)) if r > tol_m else turn[j]
         nseg = max(1, math.ceil(turn[j] / max(step, 1e-3)))
-        left = u_in[0] * u_out[1] - u_in[1] * u_out[0] > 0.0
-        normal = np.array([-u_in[1], u_in[0]]) if left else np.array([u_in[1], -u_in[0]])
-        centre = a + r * normal
-        start = math.atan2(a[1] - centre[1], a[0] - centre[0])
-        sign = 1.0 if left else -1.0
-        z = p3[j, 2]
-        s_a = s_wp - float(cut[j])
+        sign = 1.0 if uix * uoy - uiy * uox > 0.0 else -1.0  # left turn: centre on the left
+        cx, cy = ax - sign * r * uiy, ay + sign * r * uix
+        start = math.atan2(ay - cy, ax - cx)
+        s_a = s_wp - cut[j]
         for i in range(nseg + 1):
             ang = start + sign * turn[j] * i / nseg
-            verts.append(np.array([centre[0] + r * math.cos(ang), centre[1] + r * math.sin(ang),
-                                   z]))
+            verts.append([cx + r * math.cos(ang), cy + r * math.sin(ang), z])
             dist.append(s_a + arc * i / nseg)
-        s_wp = s_a + arc - float(cut[j])  # as if the arc's end were cut[j] past the waypoint
-    s_wp += float(seg[-1])
-    verts.append(p3[-1])
+        s_wp = s_a + arc - cut[j]  # as if the arc's end were cut[j] past the waypoint
+    s_wp += seg[-1]
+    verts.append(pts[-1])
     dist.append(s_wp)
     return np.array(verts), np.maximum.accumulate(np.array(dist))
 
 
-def _piece_samples(pc: _Piece, tol_m: float) -> tuple[list[float], list[float]]:
-    """(times, path distances) along one leg, dense enough for linear interpolation."""
-    m = pc.curve.m
-    ts: list[float] = []
-    ss: list[float] = []
-
-    def add(t: float, s: float) -> None:
-        ts.append(t)
-        ss.append(pc.s_start + min(max(s, 0.0), pc.length))
-
-    t = pc.t_start
-    while t < pc.t_junction:
-        _, d, a = pc.curve.at(t)
-        add(t, d - pc.s_curve0)
-        step = math.sqrt(8.0 * tol_m / max(abs(a), 1e-4))
-        # do not step over the curve's phase changes
-        c = pc.curve
-        marks = [c.t0 + c.hold, c.t0 + c.hold + m.ramp_delay_s,
-                 c.t0 + c.hold + m.ramp_delay_s + c.tf]
-        nxt = min([t + step] + [x for x in marks if x > t + 1e-6])
-        t = min(nxt, pc.t_junction)
-    _, d, _ = pc.curve.at(pc.t_junction)
-    add(pc.t_junction, d - pc.s_curve0)
-    if pc.brake is not None and pc.t_end > pc.t_junction + 1e-9:
-        rest = max(pc.length - (d - pc.s_curve0), 0.0)
-        br = pc.brake
-        v = br.speed(rest)
-        v_low = br.speed(0.0)
-        b = _b(m)
-        def decel(x: float) -> float:  # PX4's limit slows at v * 2a / (2v + b)
-            return max(x * 2.0 * m.accel_m_s2 / (2.0 * x + b), 0.05)
-
-        while v > v_low + 1e-6:  # steps of a * dt^2 / 8 = tol, at the step's slowest rate
-            lower = max(v - math.sqrt(8.0 * tol_m * decel(v)), v_low)
-            v = max(v - 0.9 * math.sqrt(8.0 * tol_m * decel(lower)), v_low)
-            dd = min(br.distance_at_speed(v), rest) if v > v_low + 1e-6 else br.floor_from
-            dd = min(dd, rest)
-            add(pc.t_end - br.time(dd), pc.length - dd)
-        add(pc.t_end, pc.length)
-    return ts, ss
+def _piece_samples(pc: _Piece, tol_m: float, ts: list[float], ss: list[float]) -> None:
+    """Append (time, path distance) samples along one leg to ``ts``, ``ss``: steps of
+    ``a * dt**2 / 8 <= tol_m`` (the error of linear interpolation at acceleration ``a``)."""
+    c = pc.curve
+    m = c.m
+    s_start, length, s_c0 = pc.s_start, pc.length, pc.s_curve0
+    tol8 = 8.0 * tol_m
+    t, t_j = pc.t_start, pc.t_junction
+    grid = [t]
+    # the speed-up: uniform steps on the ramp (constant acceleration), growing ones in the
+    # creep (its acceleration decays), none while holding or at the cap (constant speed)
+    t_ramp = c.t0 + c.hold + m.ramp_delay_s
+    t_creep = t_ramp + c.tf
+    t_cap = c.t0 + c.hold + c.tau_cap
+    if t_j > t_ramp and t < t_creep:
+        lo, hi = max(t, t_ramp), min(t_j, t_creep, t_cap)
+        a_r = abs((1.0 - m.creep_share) * c.dw / c.tf)
+        if hi > lo:
+            n = math.ceil((hi - lo) / math.sqrt(tol8 / max(a_r, 1e-4)))
+            grid += [lo + (hi - lo) * i / n for i in range(n + 1)]
+    if t_j > t_creep and t < t_cap:
+        x = max(t, t_creep)
+        a0 = abs(m.creep_share * c.dw / m.creep_time_s)
+        inv = 1.0 / m.creep_time_s
+        end = min(t_j, t_cap)
+        while x < end:
+            grid.append(x)
+            x += math.sqrt(tol8 / max(a0 * math.exp(-(x - t_creep) * inv), 1e-4))
+    grid.append(t_j)
+    for x in grid:
+        if x < t - 1e-9 or x > t_j + 1e-9:
+            continue
+        d = c.at(x)[1] - s_c0
+        ts.append(x)
+        ss.append(s_start + (0.0 if d < 0.0 else (length if d > length else d)))
+    br = pc.brake
+    if br is None or pc.t_end <= t_j + 1e-9:
+        return
+    rest = length - (c.at(t_j)[1] - s_c0)
+    rest = rest if rest > 0.0 else 0.0
+    v = br.speed(rest)
+    v_low = br.speed(0.0)
+    two_a, b = 2.0 * br.a, br.b
+    while v > v_low + 1e-6:  # PX4's limit slows at v 2a / (2v + b); step at the slowest rate
+        lower = max(v - math.sqrt(tol8 * max(v * two_a / (2.0 * v + b), 0.05)), v_low)
+        v = max(v - 0.9 * math.sqrt(tol8 * max(lower * two_a / (2.0 * lower + b), 0.05)), v_low)
+        dd = min(br.distance_at_speed(v) if v > v_low + 1e-6 else br.floor_from, rest)
+        ts.append(pc.t_end - br.time(dd))
+        ss.append(s_start + length - dd)
+    ts.append(pc.t_end)
+    ss.append(s_start + length)
 
 
 def predict(points: ArrayLike, speed_m_s: float, accept_radius_m: float = 2.0,
@@ -533,20 +545,19 @@ def predict(points: ArrayLike, speed_m_s: float, accept_radius_m: float = 2.0,
         raise ValueError("speed_m_s must be > 0 and accept_radius_m >= 0")
     first = speed_m_s if first_leg_speed_m_s is None else first_leg_speed_m_s
     u0 = _start_speed(p3[:, :2], start_velocity)
-    pieces, times, speeds = _flight(p3[:, :2], speed_m_s, accept_radius_m, u0, first, model)
+    geo = _geometry(p3[:, :2], accept_radius_m, model)
+    pieces, times, speeds = _flight(geo, speed_m_s, accept_radius_m, u0, first, model)
     k = len(p3)
     if k == 1:
         t = np.array([0.0])
         return Prediction(t, 0.0, t, p3.copy(), np.array([u0]))
     # the error budget: 0.4 of it for the chords of the arcs, 0.6 for sampling the profile
-    poly, s_poly = _path_polyline(p3, accept_radius_m, model, 0.4 * tol_m)
+    poly, s_poly = _path_polyline(p3, geo, 0.4 * tol_m)
     tol_t = 0.6 * tol_m
     ts: list[float] = []
     ss: list[float] = []
     for pc in pieces:
-        a, b = _piece_samples(pc, tol_t)
-        ts += a
-        ss += b
+        _piece_samples(pc, tol_t, ts, ss)
     # after the last switch: slow down to rest at the last item
     s_end = float(s_poly[-1])
     rest = min(accept_radius_m, float(np.linalg.norm(p3[-1, :2] - p3[-2, :2])))
@@ -624,82 +635,78 @@ def waypoint_times(paths: ArrayLike, speed_m_s: float, accept_radius_m: float = 
     cap = m.steady_speed_limit_m_s
     w_item = min(_steady(speed_m_s, m), cap)
     w_first = min(_steady(first, m), cap)
-    d = np.diff(p, axis=1)
-    seg = np.linalg.norm(d, axis=2)  # (n, k-1)
+    dx, dy = p[:, 1:, 0] - p[:, :-1, 0], p[:, 1:, 1] - p[:, :-1, 1]
+    seg = np.sqrt(dx * dx + dy * dy)  # (n, k-1)
     turn = np.zeros((n, k))
-    if k >= 3:
-        nu, nw = seg[:, :-1], seg[:, 1:]
-        ok = (nu > 1e-3) & (nw > 1e-3)
-        cos = np.einsum("nki,nki->nk", d[:, :-1], d[:, 1:]) / np.where(ok, nu * nw, 1.0)
-        turn[:, 1:-1] = np.where(ok & (nu > r), np.arccos(np.clip(cos, -1.0, 1.0)), 0.0)
     cut = np.zeros((n, k))
     if k >= 3:
-        cut[:, 1:-1] = np.minimum(np.minimum(m.corner_cut * r, seg[:, :-1] / 2.0), seg[:, 1:] / 2.0)
-    half = turn / 2.0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        arc = np.where(turn > 1e-6, cut * turn / np.where(half > 0.0, np.tan(half), 1.0),
-                       2.0 * cut)
+        nu, nw = seg[:, :-1], seg[:, 1:]
+        ok = (nu > r) & (nw > 1e-3)  # a point reached from within its radius is no corner
+        prod = np.where(ok, nu * nw, 1.0)
+        cos = (dx[:, :-1] * dx[:, 1:] + dy[:, :-1] * dy[:, 1:]) / prod
+        turn[:, 1:-1] = np.where(ok, np.arccos(np.clip(cos, -1.0, 1.0)), 0.0)
+        cut[:, 1:-1] = np.minimum(np.minimum(m.corner_cut * r, 0.5 * nu), 0.5 * nw)
+    tan_half = np.tan(0.5 * turn)
+    bent = turn > 1e-6
+    safe_tan = np.where(bent, tan_half, 1.0)
+    arc = np.where(bent, cut * turn / safe_tan, 2.0 * cut)
     back = np.minimum(r, seg)
     legs = seg - back
     if k >= 3:
         legs[:, 1:] += back[:, :-1] - (2.0 * cut[:, 1:-1] - arc[:, 1:-1])
     legs = np.maximum(legs, 0.0)  # (n, k-1): leg j-1 ends at point j's switch
-    w = np.full((n, k - 1), w_item)
-    w[:, 0] = w_first
-    cruise = np.full((n, k), min(speed_m_s, m.max_speed_m_s))
-    cruise[:, 1] = min(first, m.max_speed_m_s)
-    corner = turn_speed(turn, m.turn_gain * m.accel_m_s2, r)
+    a = m.accel_m_s2
+    b = _b(m)
+    # PX4's planned speed at each point: the corner's circle, a stop at the next point, cruise
+    corner = np.where(bent, np.sqrt(m.turn_gain * a * r / safe_tan), np.inf)
     after = np.zeros((n, k))
-    after[:, :-1] = speed_from_distance(seg, 0.0, m.accel_m_s2, m.jerk_m_s3)
-    plan = np.minimum(np.minimum(corner, after), cruise)
+    after[:, :-1] = 0.5 * (-b + np.sqrt(b * b + 8.0 * a * seg))
+    plan = np.minimum(corner, after)
+    plan[:, 1] = np.minimum(plan[:, 1], min(first, m.max_speed_m_s))
+    plan[:, 2:] = np.minimum(plan[:, 2:], min(speed_m_s, m.max_speed_m_s))
     plan[:, -1] = 0.0
     d_off = r + m.brake_offset_m
-    b = _b(m)
-    a = m.accel_m_s2
-    v_plan = speed_from_distance(d_off, plan, a, m.jerk_m_s3)  # (n, k) at each switch
+    v_plan = np.maximum(0.5 * (-b + np.sqrt(b * b + 4.0 * (2.0 * a * d_off + plan * plan))), plan)
     # arrival at point j at the steady speed of the leg into it
-    w_arr = np.concatenate((np.full((n, 1), w_first), w), axis=1)  # index j: leg into j
+    w_arr = np.full((n, k), w_item)
+    w_arr[:, :2] = w_first
+    w = w_arr[:, 1:]  # index j-1: the leg into point j
     braked = w_arr > v_plan
-    v_hi, v_lo = np.maximum(w_arr, v_plan), np.maximum(v_plan, 1e-3)
+    v_lo = np.maximum(v_plan, 1e-3)
+    v_hi = np.maximum(w_arr, v_lo)
     t_b = (v_hi - v_lo) / a + b / (2.0 * a) * np.log(v_hi / v_lo)
     v_eff = np.where(braked, w_arr - (w_arr - v_plan) * (1.0 - np.exp(-t_b / m.pass_lag_s)),
                      w_arr)
-    # time lost slowing from w to v_eff along the limit (floored at v_eff), versus cruising
+    # time lost slowing from w to v_eff along the limit, against cruising on at w
     v_lo2 = np.maximum(v_eff, 1e-3)
-    d_b = np.maximum((w_arr * w_arr + b * w_arr - v_lo2 * v_lo2 - b * v_lo2) / (2.0 * a), 0.0)
-    t_bb = (w_arr - v_lo2) / a + b / (2.0 * a) * np.log(np.maximum(w_arr, v_lo2) / v_lo2)
+    v_hi2 = np.maximum(w_arr, v_lo2)
+    d_b = (v_hi2 * v_hi2 + b * v_hi2 - v_lo2 * v_lo2 - b * v_lo2) / (2.0 * a)
+    t_bb = (v_hi2 - v_lo2) / a + b / (2.0 * a) * np.log(v_hi2 / v_lo2)
     brake_loss = np.where(braked, t_bb - d_b / w_arr, 0.0)
-    # each leg starts a speed-up from the speed at its start (a hover or the corner's v_eff)
+    # each leg starts a speed-up from the speed at its start (a hover or the corner's apex)
     u = np.empty((n, k - 1))
     u[:, 0] = _start_speed_batch(p, start_velocity)
-    apex = v_eff[:, 1:-1] * np.cos(turn[:, 1:-1] / 2.0) ** m.turn_dip
+    apex = v_eff[:, 1:-1] * np.cos(0.5 * turn[:, 1:-1]) ** m.turn_dip
     u[:, 1:] = apex
     hold = np.zeros((n, k - 1))
     hold[:, 1:] = m.turn_delay_s_per_rad * turn[:, 1:-1]
     # a leg that did not need to slow down continues the speed-up it is in: its loss is the
     # part of that speed-up's loss which falls on it (restart = where a speed-up begins)
     restart = np.ones((n, k - 1), dtype=bool)
-    restart[:, 1:] = (braked[:, 1:-1] | (apex < v_eff[:, 1:-1] - 0.05)
-                      | (w[:, 1:] != w[:, :-1]))
-    idx = np.where(restart, np.arange(k - 1)[None, :], 0)
-    owner = np.maximum.accumulate(idx, axis=1)  # the leg whose speed-up each leg is in
-    s_cum = np.concatenate((np.zeros((n, 1)), np.cumsum(legs, axis=1)), axis=1)
+    restart[:, 1:] = braked[:, 1:-1] | (apex < v_eff[:, 1:-1] - 0.05) | (w[:, 1:] != w[:, :-1])
+    owner = np.maximum.accumulate(np.where(restart, np.arange(k - 1), 0), axis=1)
+    s_cum = np.cumsum(legs, axis=1)  # distance at the end of each leg
+    s_start = s_cum - legs
     rows = np.arange(n)[:, None]
-    s_from = s_cum[rows, owner]
-    u_own = u[rows, owner]
-    w_own = w[rows, owner]
-    hold_own = hold[rows, owner]
-
-    def lost(dist: FloatArray) -> FloatArray:
-        """Distance lost to the speed-up by the time ``dist`` is flown since it began."""
-        tau = dist / w_own
-        for _ in range(3):  # tau = (dist + lost(tau)) / w: a fixed point, fast to converge
-            tau = (dist + _lost(tau, u_own, w_own, hold_own, m)) / w_own
-        return _lost(tau, u_own, w_own, hold_own, m)
-
-    end_lost = lost(s_cum[:, 1:] - s_from)
-    start_lost = lost(s_cum[:, :-1] - s_from)
-    leg_time = (legs + end_lost - np.where(restart, 0.0, start_lost)) / w + brake_loss[:, 1:]
+    dist = s_cum - s_start[rows, owner]
+    u_own, w_own, hold_own = u[rows, owner], w[rows, owner], hold[rows, owner]
+    tau = dist / w_own
+    for _ in range(2):  # tau = (dist + lost(tau)) / w: a fixed point, fast to converge
+        tau = (dist + _lost(tau, u_own, w_own, hold_own, m)) / w_own
+    end_lost = _lost(tau, u_own, w_own, hold_own, m)
+    start_lost = np.zeros((n, k - 1))
+    start_lost[:, 1:] = np.where(restart[:, 1:], 0.0, end_lost[:, :-1])
+    leg_time = (legs + end_lost - start_lost) / w + brake_loss[:, 1:]
     out[:, 1:] = np.cumsum(leg_time, axis=1)
     return out[0] if single else out
 

@@ -11,17 +11,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planners.flight_model import (
-    DEFAULT_MODEL,
+from planners.flight_model import DEFAULT_MODEL, speed_from_distance_at, speed_limit_at
+from planners.flight_predict import predict, predict_takeoff, waypoint_times
+from planners.flight_rules import (
     entry_speed,
     passing_speeds,
     speed_from_distance,
-    speed_from_distance_at,
     speed_limit,
-    speed_limit_at,
     turn_speed,
 )
-from planners.flight_predict import predict, predict_takeoff, waypoint_times
 from sitl.replay import ALTITUDE_M, Scenario, load_fixture
 
 SCENARIOS = load_fixture()
