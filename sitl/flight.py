@@ -432,8 +432,18 @@ def _drain(s: FlightState, dt_s: float) -> float:
     return max(0.0, s.battery_pct - rate * dt_s)
 
 
+def _evolve(s: FlightState, **changes: object) -> FlightState:
+    """``dataclasses.replace`` for the two changes of every step (time, battery; the body):
+    a copy of the instance's fields, without replace's per-field introspection, which costs
+    more than the whole flight model on this record of 40 fields."""
+    new = object.__new__(FlightState)
+    new.__dict__.update(s.__dict__)
+    new.__dict__.update(changes)
+    return new
+
+
 def _fly(s: FlightState, sp: Setpoint, dt_s: float) -> FlightState:
-    return replace(s, body=step_body(s.body, sp, s.config.model, dt_s, s.disturbance))
+    return _evolve(s, body=step_body(s.body, sp, s.config.model, dt_s, s.disturbance))
 
 
 def _stop_sp(s: FlightState, target: Point3, speed_m_s: float | None = None,
@@ -612,7 +622,7 @@ def _wants_takeoff(s: FlightState) -> bool:
 
 def step(s: FlightState, dt_s: float) -> FlightState:
     """Advance the vehicle by ``dt_s`` simulated seconds; pure."""
-    s = replace(s, t_s=s.t_s + dt_s, battery_pct=_drain(s, dt_s))
+    s = _evolve(s, t_s=s.t_s + dt_s, battery_pct=_drain(s, dt_s))
     if not s.armed:
         if s.body.up_m > 0.0 or s.in_air:  # forced disarm in the air: it drops
             s = replace(s, body=reset_autopilot(replace(

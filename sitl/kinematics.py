@@ -215,6 +215,7 @@ def step_body(body: Body, sp: Setpoint, model: FlightModel = DEFAULT_MODEL, dt_s
         else:
             vtx = vty = 0.0
         vtz, cap_z, acc_z = _vertical_target(tz_ax.pos, sp, model)
+        settled_z = (vtz == 0.0 and tz_ax.vel == 0.0 and tz_ax.accel == 0.0)
         # 2. the smoother, slowed while the vehicle lags it
         ex, ey = px - x, py - y
         stretch = 1.0
@@ -223,7 +224,8 @@ def step_body(body: Body, sp: Setpoint, model: FlightModel = DEFAULT_MODEL, dt_s
         tau = h * stretch
         tx_ax = plan(*advance(tx_ax, tau)[:3], vtx, j_max, a_max, v_max)
         ty_ax = plan(*advance(ty_ax, tau)[:3], vty, j_max, a_max, v_max)
-        tz_ax = plan(*advance(tz_ax, tau)[:3], vtz, j_max, acc_z, cap_z)
+        if not settled_z:  # a height at rest on its target needs no planning
+            tz_ax = plan(*advance(tz_ax, tau)[:3], vtz, j_max, acc_z, cap_z)
         tx_ax, ty_ax, tz_ax = synchronise((tx_ax, ty_ax, tz_ax), j_max, (a_max, a_max, acc_z))
         # 3. the position and velocity controller; the setpoint is now a step ahead of the
         # body, so the body's position is taken a step ahead too (else the error is biased by
