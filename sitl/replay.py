@@ -17,6 +17,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -41,6 +42,7 @@ __all__ = [
     "load_fixture",
     "mission_items",
     "moving",
+    "parse_scenarios",
 ]
 
 FIXTURE = Path(__file__).resolve().parents[1] / "tests" / "data" / "px4_dynamics.json"
@@ -105,9 +107,14 @@ def _pair(v: Sequence[float]) -> tuple[float, float]:
 
 def load_fixture(path: Path = FIXTURE) -> dict[str, Scenario]:
     """The scenarios of the derived fixture, by name."""
-    raw = json.loads(path.read_text())
+    return parse_scenarios(json.loads(path.read_text())["scenarios"])
+
+
+def parse_scenarios(raw: dict[str, Any]) -> dict[str, Scenario]:
+    """Scenarios from the fixture's ``scenarios`` mapping (as ``bench/px4_fit.py`` derives
+    it from the recordings)."""
     out: dict[str, Scenario] = {}
-    for name, d in raw["scenarios"].items():
+    for name, d in raw.items():
         tr = d["track"]
         before = d.get("before")
         out[name] = Scenario(
@@ -193,7 +200,7 @@ def _start_state(sc: Scenario, dt_s: float) -> FlightState:
 
 
 def fly_in_process(sc: Scenario, dt_s: float = 0.05, after_s: float = 8.0,
-                   state: FlightState | None = None) -> Flown:
+                   state: FlightState | None = None, limit_s: float | None = None) -> Flown:
     """Fly ``sc`` on the flight model: upload, (arm,) start, speed commands as recorded."""
     s = state if state is not None else _start_state(sc, dt_s)
     t0 = s.t_s
@@ -209,7 +216,7 @@ def fly_in_process(sc: Scenario, dt_s: float = 0.05, after_s: float = 8.0,
     count = s.reached_count
     times: list[float] = [0.0]
     track: list[tuple[float, float, float]] = [(s.body.east_m, s.body.north_m, s.body.up_m)]
-    limit = sc.end_s * 1.5 + 60.0
+    limit = limit_s if limit_s is not None else sc.end_s * 1.5 + 60.0
     t = 0.0
     while t < limit:
         while commands and commands[0][0] <= t + 1e-9:
