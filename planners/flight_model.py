@@ -123,32 +123,32 @@ class FlightModel:
     """*fitted* Time constant of the height's response to its setpoint [s]."""
 
     # --- the predictor's constants (planners.flight_predict), fitted to the simulated chain
-    ramp_delay_s: float = 0.23
+    ramp_delay_s: float = 0.207
     """*fitted* From a change of target (the start command, a corner) to the vehicle speeding
     up: PX4's mode switch and the attitude response [s]."""
-    ramp_accel_m_s2: float = 1.5
+    ramp_accel_m_s2: float = 1.827
     """*fitted* The vehicle's acceleration while the setpoint pulls it up to speed: below
     MPC_ACC_HOR because it lags the setpoint and the drag grows with the speed [m/s^2]."""
-    creep_share: float = 0.3
+    creep_share: float = 0.318
     """*fitted* Share of a speed step that the vehicle gains only slowly, as the velocity
     integrator builds up the drag compensation [-]."""
-    creep_time_s: float = 3.6
+    creep_time_s: float = 4.539
     """*fitted* Time constant of that slow part [s]."""
-    brake_offset_m: float = 2.75
+    brake_offset_m: float = 2.522
     """*fitted* The vehicle brakes for an item as if it were this much farther than it is:
     it lags its setpoint (positive: brakes later) [m]."""
     pass_lag_s: float = 0.3
     """*fitted* The vehicle follows a dip of the setpoint's speed with about this time
     constant, so a short dip (a gentle corner at a small acceptance radius) slows it down only
     partly [s]."""
-    turn_delay_s_per_rad: float = 1.88
+    turn_delay_s_per_rad: float = 1.563
     """*fitted* After a corner that slowed it down, the vehicle turns this long per radian of
     turn before it speeds up again [s/rad]."""
-    turn_dip: float = 1.95
+    turn_dip: float = 2.35
     """*fitted* In a corner the speed dips to ``cos(turn / 2) ** turn_dip`` of the speed at
     the switch: the smoother swings each axis' velocity over at MPC_ACC_HOR, so the velocity
     vector cuts across the turn [-]."""
-    corner_cut: float = 0.9
+    corner_cut: float = 1.0
     """*fitted* The flown corner is a circle tangent to both legs this many acceptance radii
     from the item (PX4 switches to the next item at the radius and turns from there) [-]."""
 

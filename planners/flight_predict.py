@@ -489,7 +489,10 @@ def _piece_samples(pc: _Piece, tol_m: float, ts: list[float], ss: list[float]) -
         while x < end:
             grid.append(x)
             x += math.sqrt(tol8 / max(a0 * math.exp(-(x - t_creep) * inv), 1e-4))
+    if t < t_cap < t_j:
+        grid.append(t_cap)  # the speed-up ends at the tilt limit: a kink in the speed
     grid.append(t_j)
+    grid.sort()
     for x in grid:
         if x < t - 1e-9 or x > t_j + 1e-9:
             continue
