@@ -10,6 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from planners.cornering import MAX_TURN_DEG, turn_excess_m
+from planners.flight_predict import predict
 from planners.params import PlannerParams
 from planners.planning import flyable, plan_own
 from planners.scene import Geofence, Scene, Trajectory, UavTask
@@ -80,33 +81,51 @@ def _items(points: np.ndarray) -> tuple[MissionItem, ...]:
     return tuple(out)
 
 
-def _worst_off_plan_m(points: np.ndarray) -> float:
-    """Fly ``points`` with the sitl vehicle from a hover, started v/(2a) ahead of the plan as
-    the agent does; the largest distance from where the plan says it is, before it arrives."""
+def _fly_corner(points: np.ndarray) -> tuple[list[float], list[np.ndarray], float]:
+    """Fly ``points`` with the sitl vehicle from a hover: times, positions, arrival."""
     s = FlightState(body=Body(east_m=points[0, 0], north_m=points[0, 1], up_m=30.0),
                     armed=True, landed=LandedState.IN_AIR,
                     target=(points[0, 0], points[0, 1], 30.0))
     s = flight.load_mission(s, to_plan(_items(points), ORIGIN), 7)
     s, _ = flight.set_mode(s, FlightMode.MISSION)
-    plan = Trajectory("u", np.column_stack((points, np.full(len(points), 30.0))), V,
-                      depart_s=V / (2 * A))
-    worst, t, dt = 0.0, 0.0, 0.05
-    while t < plan.arrive_s - 2.0:  # the braking into the target is not a corner
+    ts, ps = [], []
+    t, dt, arrival = 0.0, 0.05, math.inf
+    while t < 120.0 and not (s.complete and t > arrival + 2.0):
         s, t = flight.step(s, dt), t + dt
-        want = plan.position_at(t)
-        worst = max(worst, math.hypot(s.body.east_m - want[0], s.body.north_m - want[1]))
-    return worst
+        ts.append(t)
+        ps.append(np.array([s.body.east_m, s.body.north_m]))
+        if s.complete and arrival == math.inf:
+            arrival = t
+    return ts, ps, arrival
 
 
-def test_the_sitl_vehicle_flies_corners_up_to_the_limit_on_time_and_sharper_ones_not() -> None:
-    """The limit is where the vehicle starts to leave its plan: the separation margin is
-    10 m for both vehicles together."""
-    gentle = _worst_off_plan_m(_corner(MAX_TURN_DEG))
-    sharp = _worst_off_plan_m(_corner(60.0))
-    right = _worst_off_plan_m(_corner(90.0))
-    assert gentle <= 5.0
-    assert sharp >= 10.0
-    assert right > sharp
+def _worst_off(ts: list[float], ps: list[np.ndarray], want: object, until_s: float) -> float:
+    assert callable(want)
+    return max(float(np.hypot(*(p - want(t)))) for t, p in zip(ts, ps, strict=True)
+               if t < until_s)
+
+
+def test_the_sitl_vehicle_keeps_to_the_flight_models_timing_not_a_constant_speed_plan() -> None:
+    """The sitl vehicle flies PX4's chain now: even a straight 400 m at 10 m/s from a hover
+    takes 7 s longer than a constant-speed plan says (the creep to cruise speed, the stop), and
+    every corner costs more with its angle. Against the flight model's own prediction
+    (``planners.flight_predict``, what plans will be timed with) it stays within a few metres
+    at any corner; against the constant-speed plan it falls tens of metres behind.
+    (Under the old point-mass sitl a constant-speed plan held to 4 m up to 30 degrees: the
+    turn limit's origin, ``planners.cornering``.)"""
+    arrivals = []
+    for turn in (0.0, MAX_TURN_DEG, 60.0, 90.0, 120.0):
+        pts = _corner(turn)
+        ts, ps, arrival = _fly_corner(pts)
+        arrivals.append(arrival)
+        pts3 = np.column_stack((pts, np.full(len(pts), 30.0)))
+        pred = predict(pts3, V, 2.0)
+        plan = Trajectory("u", pts3, V, depart_s=V / (2 * A))
+        assert arrival == pytest.approx(pred.waypoint_times_s[-1], abs=1.5)
+        assert _worst_off(ts, ps, lambda t, p=pred: p.position_at(t)[:2], arrival) <= 7.0
+        assert _worst_off(ts, ps, lambda t, p=plan: p.position_at(t)[:2], plan.arrive_s) >= 20.0
+    assert arrivals == sorted(arrivals)  # a sharper corner costs more time
+    assert arrivals[0] >= 400.0 / V + 6.0  # the creep alone
 
 
 def _open_scene() -> Scene:

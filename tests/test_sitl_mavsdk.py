@@ -174,7 +174,9 @@ async def test_mavsdk_takeoff_land_and_refusals(flown: tuple[Vehicle, Link]) -> 
     await link.action.takeoff()
     await until(lambda: _is(link.telemetry.flight_mode(), FlightMode.TAKEOFF))
     await until(lambda: _is(link.telemetry.flight_mode(), FlightMode.HOLD))
-    assert vehicle.state.body.up_m == pytest.approx(8.0, abs=0.2)
+    # HOLD once within NAV_MC_ALT_RAD of the take-off altitude (PX4), then it settles there
+    assert vehicle.state.body.up_m == pytest.approx(8.0, abs=0.85)
+    await until(lambda: _near_up(vehicle, 8.0, 0.2))
     with pytest.raises(mavsdk.plugins.action.ActionError):
         await link.action.disarm()  # refused: in the air
     lat, lon, _ = ORIGIN.to_geodetic(15.0, -10.0, 0.0)
@@ -188,6 +190,10 @@ async def test_mavsdk_takeoff_land_and_refusals(flown: tuple[Vehicle, Link]) -> 
 
 async def _is(value: Awaitable[Any], expected: Any) -> bool:
     return bool(await value == expected)
+
+
+async def _near_up(vehicle: Vehicle, up_m: float, tol_m: float) -> bool:
+    return abs(vehicle.state.body.up_m - up_m) <= tol_m
 
 
 async def _near(vehicle: Vehicle, target: tuple[float, float, float]) -> bool:

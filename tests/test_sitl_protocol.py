@@ -174,7 +174,8 @@ async def test_command_acks_like_px4(link: tuple[Vehicle, RawClient]) -> None:
     hb = await client.wait(lambda m: m.get_type() == "HEARTBEAT" and m.custom_mode == 0x02040000)
     await client.wait(lambda m: m.get_type() == "EXTENDED_SYS_STATE" and m.landed_state == 2,
                       timeout_s=5.0)
-    assert vehicle.state.body.up_m == pytest.approx(10.0, abs=0.3)
+    # IN_AIR once within NAV_MC_ALT_RAD (0.8 m) of the take-off altitude, as on PX4
+    assert vehicle.state.body.up_m == pytest.approx(10.0, abs=0.85)
     assert [a.result for a in await command(client, M.MAV_CMD_COMPONENT_ARM_DISARM, 0)] == [
         M.MAV_RESULT_TEMPORARILY_REJECTED]  # not landed
 
