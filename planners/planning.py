@@ -83,6 +83,9 @@ class PlanResult:
     """Empty when feasible; otherwise what the best attempt broke."""
     plan_time_s: float = field(default=0.0, compare=False)
     """Wall time plan_own spent on it [s] (time.perf_counter; not part of equality)."""
+    cpu_time_s: float = field(default=0.0, compare=False)
+    """CPU time of the planning thread on it [s] (time.thread_time): what the plan costs
+    one core, whatever else the machine runs (benchmarks report this)."""
 
     @property
     def feasible(self) -> bool:
@@ -322,11 +325,12 @@ def plan_own(
     Without it, 20 UAVs leaving a grid at once into two channels looped up to 300 m to fall
     in line.
     """
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     if params.route_first:
         routed = route_plan(scene, task, channel, others, params, may_wait=may_wait)
         if routed is not None:
-            return PlanResult(task.uav_id, routed, (), time.perf_counter() - t0)
+            return PlanResult(task.uav_id, routed, (), time.perf_counter() - t0,
+                              time.thread_time() - c0)
     rng = np.random.default_rng(seed)
     wait_s = 0.0
     hints: tuple[FloatArray, ...] = ()
@@ -344,7 +348,8 @@ def plan_own(
         if later[0] is not None and (
                 now[0] is None or _waits_better(later[0], now[0], task, others, scene, params)):
             now = later
-    return PlanResult(task.uav_id, now[0], now[1], time.perf_counter() - t0)
+    return PlanResult(task.uav_id, now[0], now[1], time.perf_counter() - t0,
+                      time.thread_time() - c0)
 
 
 def _arrival_s(traj: Trajectory) -> float:

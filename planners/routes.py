@@ -26,7 +26,7 @@ from planners.geometry import FloatArray
 from planners.scene import Channel, Point2, Scene
 from planners.visibility import Arc, Circles, Piece, Route, shortest_through_gate
 
-__all__ = ["flyable_polyline", "lane_circles", "route_through"]
+__all__ = ["clear_route_cache", "flyable_polyline", "lane_circles", "route_through"]
 
 
 def flyable_polyline(route: Route, max_turn_deg: float = 15.0) -> FloatArray:
@@ -120,6 +120,11 @@ def _route(start: Point2, target: Point2, gate: tuple[Point2, Point2] | None,
         return shortest_path(start, target, circles)
     # a gate whose inner part lies inside a grown circle: cross it beyond
     return shortest_through_gate(start, target, gate, circles)
+
+
+def clear_route_cache() -> None:
+    """Forget the memoised routes (benchmarks time a cold start)."""
+    _route.cache_clear()
 
 
 def route_through(start: Sequence[float], target: Sequence[float], channel: Channel | None,
