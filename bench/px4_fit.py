@@ -29,7 +29,8 @@ from typing import Any
 import numpy as np
 
 from planners.flight_model import DEFAULT_MODEL, FlightModel
-from planners.flight_predict import Prediction, predict, predict_takeoff
+from planners.flight_predict import Prediction, predict
+from planners.flight_takeoff import predict_takeoff
 from planners.geometry import FloatArray, point_segment_distance
 from sitl.replay import (
     ALTITUDE_M,

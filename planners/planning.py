@@ -52,7 +52,8 @@ from planners.polish import polish, redistribute, snap_to_circles
 from planners.pso import optimise
 from planners.routed import route_plan, unavoidable
 from planners.safety import Violation, check_trajectory, stack_trajectories
-from planners.scene import Channel, Scene, Trajectory, UavTask
+from planners.scene import Channel, Scene, Timing, Trajectory, UavTask
+from planners.timing import fly
 
 __all__ = [
     "WAIT_PREFERENCE_S",
@@ -259,7 +260,7 @@ def _trajectory(task: UavTask, scene: Scene, x: FloatArray) -> Trajectory:
     if len(xy) < 2:
         xy = np.vstack((xy, xy))
     wp = np.column_stack((xy, np.full(len(xy), scene.cruise_altitude_m)))
-    return Trajectory(task.uav_id, wp, speed_m_s=scene.speed_m_s, depart_s=task.depart_s)
+    return fly(scene, task.uav_id, wp, depart_s=task.depart_s, start_velocity=task.velocity)
 
 
 def merge_short_legs(traj: Trajectory, min_leg_m: float, min_final_leg_m: float = 0.0
@@ -284,8 +285,12 @@ def merge_short_legs(traj: Trajectory, min_leg_m: float, min_final_leg_m: float 
     keep.append(len(wp) - 1)
     if len(keep) == len(wp):
         return traj
+    timing = traj.timing
+    if timing is not None:  # the same flight, less the items it passed within metres
+        timing = Timing(timing.waypoint_s[keep], timing.track_s, timing.track,
+                        timing.start_velocity)
     return Trajectory(traj.uav_id, wp[keep], speed_m_s=traj.speed_m_s, depart_s=traj.depart_s,
-                      until_s=traj.until_s)
+                      until_s=traj.until_s, timing=timing)
 
 
 WAIT_PREFERENCE_S = 5.0

@@ -17,6 +17,7 @@ from planners.params import PlannerParams
 from planners.routes import flyable_polyline, lane_circles, route_through
 from planners.safety import Violation, check_trajectory
 from planners.scene import Channel, Scene, Trajectory, UavTask
+from planners.timing import fly
 from planners.visibility import Circles
 from planners.waits import first_clear_delay
 
@@ -59,7 +60,7 @@ def route_plan(scene: Scene, task: UavTask, channel: Channel | None,
 def _along(task: UavTask, scene: Scene, xy: FloatArray) -> Trajectory:
     """The trajectory along route waypoints ``xy`` (start first) at cruise altitude."""
     wp = np.column_stack((xy, np.full(len(xy), scene.cruise_altitude_m)))
-    return Trajectory(task.uav_id, wp, speed_m_s=scene.speed_m_s, depart_s=task.depart_s)
+    return fly(scene, task.uav_id, wp, depart_s=task.depart_s, start_velocity=task.velocity)
 
 
 def _turns_in(task: UavTask, xy: FloatArray, params: PlannerParams) -> bool:

@@ -5,7 +5,10 @@ mission origin. Planning is horizontal at the cruise altitude: threats are verti
 gates are horizontal segments, and a trajectory's waypoints carry the altitude explicitly.
 
 Timing semantics (shared with ``plan --json`` in CONTRACTS.md): a UAV leaves its first waypoint
-at ``depart_s`` and flies the polyline at constant ``speed_m_s``, then holds at its last waypoint.
+at ``depart_s`` and flies the polyline, then holds at its last waypoint. Without a
+:class:`Timing` it flies at constant ``speed_m_s``; with one (``planners.timing.fly``, from the
+scene's flight model) it is where PX4's predicted flight puts it: slower off a hover, slower
+through every corner, and later at the target.
 As an obstacle, a trajectory may be limited in time (``until_s``): it exists only up to that
 instant, e.g. a peer's old plan that it will stop flying once it has reacted to a new one.
 """
@@ -18,12 +21,15 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from planners.flight_model import FlightModel
+
 __all__ = [
     "Channel",
     "Geofence",
     "Point2",
     "Scene",
     "Threat",
+    "Timing",
     "Trajectory",
     "UavTask",
 ]
@@ -88,7 +94,12 @@ class Scene:
     cruise_altitude_m: float
     """Altitude above the origin at which the trajectories are flown [m]."""
     speed_m_s: float
-    """Cruise ground speed [m/s]."""
+    """Cruise ground speed [m/s]: every waypoint's commanded speed."""
+    flight: FlightModel | None = None
+    """How the autopilot flies a trajectory (``planners.timing``): None plans on the
+    constant-speed clock (pure tests, the paper's model)."""
+    accept_radius_m: float = 2.0
+    """The acceptance radius of every uploaded waypoint [m]: where PX4 turns to the next."""
 
     def channel(self, name: str) -> Channel:
         """The channel called ``name``; KeyError if there is none."""
@@ -123,8 +134,50 @@ def _frozen_array(values: object, ncols: int) -> NDArray[np.float64]:
 
 
 @dataclass(frozen=True, eq=False)
+class Timing:
+    """When the vehicle is where along a trajectory, relative to its departure [s]: the
+    autopilot's predicted flight (``planners.timing``) instead of the constant-speed clock.
+
+    Relative, so that a wait (``dataclasses.replace(traj, depart_s=...)``) moves it along.
+    """
+
+    waypoint_s: NDArray[np.float64] = field(repr=False)
+    """(k,) when each waypoint is reached (PX4: the item's acceptance radius) [s]; 0 first."""
+    track_s: NDArray[np.float64] = field(repr=False)
+    """(m,) times of the track's vertices [s], increasing from 0; the last is the stop."""
+    track: NDArray[np.float64] = field(repr=False)
+    """(m, 3) ENU vertices [m] where the vehicle is then; linear in between."""
+    start_velocity: Point2 | None = None
+    """The horizontal velocity it was timed from at the departure (None: a hover) [m/s]:
+    peers need it to time a commit alike."""
+
+    def __post_init__(self) -> None:
+        for name in ("waypoint_s", "track_s", "track"):
+            arr = np.array(getattr(self, name), dtype=np.float64)
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+        if (self.track.ndim != 2 or self.track.shape[1] != 3
+                or self.track_s.shape != (len(self.track),) or len(self.track) < 2):
+            raise ValueError("a timing's track must be (m>=2, 3) with one time per vertex")
+        if np.any(np.diff(self.track_s) < 0.0) or self.track_s[0] != 0.0:
+            raise ValueError("a timing's track times must increase from 0")
+
+    def after(self, dt_s: float) -> Timing:
+        """The same flight ``dt_s`` after the departure, as the new departure."""
+        later = self.track_s > dt_s
+        head_t = np.concatenate(([dt_s], self.track_s[later])) - dt_s
+        head = np.array([[np.interp(dt_s, self.track_s, self.track[:, k]) for k in range(3)]])
+        track = np.vstack((head, self.track[later]))
+        if len(track) < 2:
+            track, head_t = np.vstack((head, head)), np.array([0.0, 0.0])
+        ahead = self.waypoint_s[self.waypoint_s > dt_s] - dt_s
+        return Timing(np.concatenate(([0.0], ahead)), head_t, track)
+
+
+@dataclass(frozen=True, eq=False)
 class Trajectory:
-    """A time-parameterised polyline: leave waypoint 0 at ``depart_s``, fly at ``speed_m_s``."""
+    """A time-parameterised polyline: leave waypoint 0 at ``depart_s``, fly at ``speed_m_s``
+    (or as ``timing`` predicts the autopilot flies it)."""
 
     uav_id: str
     waypoints: NDArray[np.float64] = field(repr=False)
@@ -135,6 +188,8 @@ class Trajectory:
     until_s: float = math.inf
     """As an obstacle it exists only up to this time [s] (inf: always). Separation checks
     against it ignore every later instant; it does not change where it is before."""
+    timing: Timing | None = field(default=None, repr=False)
+    """The autopilot's predicted flight of it; None: constant ``speed_m_s``."""
 
     _along_m: NDArray[np.float64] = field(init=False, repr=False, compare=False)
     """Distance along the path at each waypoint [m], computed once: checks ask for the times
@@ -150,6 +205,8 @@ class Trajectory:
         along = np.concatenate(([0.0], np.cumsum(seg)))
         along.setflags(write=False)
         object.__setattr__(self, "_along_m", along)
+        if self.timing is not None and len(self.timing.waypoint_s) != len(self.waypoints):
+            raise ValueError("timing.waypoint_s needs one time per waypoint")
 
     @property
     def length_m(self) -> float:
@@ -158,21 +215,27 @@ class Trajectory:
 
     @property
     def arrive_s(self) -> float:
-        """When it reaches the last waypoint [s]; it holds there afterwards."""
+        """When it comes to rest at the last waypoint [s]; it holds there afterwards."""
+        if self.timing is not None:
+            return self.depart_s + float(self.timing.track_s[-1])
         return self.depart_s + self.length_m / self.speed_m_s
 
     def times(self) -> NDArray[np.float64]:
         """The time [s] at which each waypoint is reached."""
+        if self.timing is not None:
+            return self.depart_s + self.timing.waypoint_s
         return self.depart_s + self._along_m / self.speed_m_s
 
     def position_at(self, t_s: float) -> NDArray[np.float64]:
         """ENU position [m] at time ``t_s``: start before departure, target after arrival."""
-        ts = self.times()
-        return np.array([np.interp(t_s, ts, self.waypoints[:, k]) for k in range(3)])
+        points, ts = self.timed()
+        return np.array([np.interp(t_s, ts, points[:, k]) for k in range(3)])
 
     def timed(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """``(points (m, 3), times (m,))``: where the UAV is when, as a timed polyline (linear
         in between, holding at both ends). Separation is judged on it."""
+        if self.timing is not None:
+            return self.timing.track, self.depart_s + self.timing.track_s
         return self.waypoints, self.times()
 
     def clip_from(self, t0_s: float) -> Trajectory:
@@ -190,5 +253,10 @@ class Trajectory:
         head = self.position_at(t0_s)
         waypoints = (np.vstack((head, self.waypoints[later])) if later.any()
                      else np.vstack((head, head)))
+        timing = None
+        if self.timing is not None:
+            timing = self.timing.after(t0_s - self.depart_s)
+            if len(timing.waypoint_s) != len(waypoints):  # none left: held at the end
+                timing = Timing(np.zeros(len(waypoints)), timing.track_s, timing.track)
         return Trajectory(self.uav_id, waypoints, speed_m_s=self.speed_m_s, depart_s=t0_s,
-                          until_s=self.until_s)
+                          until_s=self.until_s, timing=timing)

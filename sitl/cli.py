@@ -95,7 +95,8 @@ def build_parser() -> argparse.ArgumentParser:
                    metavar="PORT",
                    help="UDP port on 127.0.0.1 for text fault commands, one per datagram, "
                         "answered 'ok' or an error: silence SECONDS | reject-upload [CODE] | "
-                        "timeout-upload | gps lost|ok | battery PCT | status")
+                        "timeout-upload | gps lost|ok | battery PCT | speed-factor F | "
+                        "wind SPEED_M_S FROM_DEG | place EAST_M NORTH_M UP_M | status")
     p.add_argument("--battery", type=float, default=100.0, help="initial battery charge [%%]")
     p.add_argument("--silence", type=_schedule, action="append", default=[],
                    metavar="AT_S:DURATION_S", help="silence the link at wall time AT_S")

@@ -11,8 +11,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from planners.flight_batch import waypoint_times
 from planners.flight_model import DEFAULT_MODEL, speed_from_distance_at, speed_limit_at
-from planners.flight_predict import predict, predict_takeoff, waypoint_times
+from planners.flight_predict import predict
 from planners.flight_rules import (
     entry_speed,
     passing_speeds,
@@ -20,6 +21,7 @@ from planners.flight_rules import (
     speed_limit,
     turn_speed,
 )
+from planners.flight_takeoff import predict_takeoff
 from sitl.replay import ALTITUDE_M, Scenario, load_fixture
 
 SCENARIOS = load_fixture()

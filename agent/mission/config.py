@@ -27,6 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 from agent.errors import MissionError
 from planners.allocation import AllocationParams
 from planners.fleet import target_slots
+from planners.flight_model import DEFAULT_MODEL
 from planners.params import PlannerParams
 from planners.scene import Channel, Geofence, Point2, Scene, Threat
 
@@ -395,6 +396,9 @@ def mission_from_spec(spec: MissionSpec) -> Mission:
         safe_distance_m=spec.safe_distance_m,
         cruise_altitude_m=spec.cruise.altitude_m,
         speed_m_s=spec.cruise.speed_m_s,
+        # PX4 flies every plan (and the sitl flies PX4's chain): time plans as it flies them
+        flight=DEFAULT_MODEL,
+        accept_radius_m=spec.agent.acceptance_radius_m,
     )
     a = spec.agent
     agent = AgentParams(

@@ -97,6 +97,17 @@ def settled(chain: Sequence[PlanCommit | None], safe_distance_m: float) -> bool:
 def _conflict(a: PlanCommit, b: PlanCommit, safe_distance_m: float) -> bool:
     """Whether two commits of a departure come within d_s at any time, their waits at the
     starts included (cached: every commit of a 20-UAV prefix is judged against 19 others, again
-    and again)."""
-    d_m, _ = min_separation(commit_trajectory(a), commit_trajectory(b))
+    and again).
+
+    A commit made in flight says nothing true about the time before its departure (the UAV
+    flew its previous plan, judged when that was committed), and that time is past when it
+    arrives: both are judged from the later such departure only. Judged from the start, the
+    hover at its first waypoint that the commit implies met the peers that had flown past that
+    point, and the UAVs below held their departure for a minute.
+    """
+    ta, tb = commit_trajectory(a), commit_trajectory(b)
+    from_s = max((c.depart_s for c in (a, b) if c.in_flight), default=-math.inf)
+    if math.isfinite(from_s):
+        ta, tb = ta.clip_from(from_s), tb.clip_from(from_s)
+    d_m, _ = min_separation(ta, tb)
     return d_m < safe_distance_m

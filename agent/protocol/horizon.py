@@ -20,6 +20,7 @@ shifts and the peers' latest States in.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -169,8 +170,7 @@ def reaction_obstacles(
         parked = traj.arrive_s <= until_s
         if not parked and not until_s > from_s:
             continue
-        limited = Trajectory(traj.uav_id, traj.waypoints, speed_m_s=traj.speed_m_s,
-                             depart_s=traj.depart_s, until_s=math.inf if parked else until_s)
+        limited = dataclasses.replace(traj, until_s=math.inf if parked else until_s)
         out.append(limited.clip_from(from_s))
     return out
 

@@ -29,8 +29,15 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from agent.protocol.actions import Drop, Replan
-from agent.swarm.messages import EpochAnnounce, PlanCommit, RejectReason, Vec3, waypoints_of
-from planners.scene import Trajectory
+from agent.swarm.messages import (
+    EpochAnnounce,
+    PlanCommit,
+    RejectReason,
+    Vec3,
+    timing_fields,
+    waypoints_of,
+)
+from planners.scene import Timing, Trajectory
 
 __all__ = ["PlanningRound", "always_conflicts"]
 
@@ -90,6 +97,7 @@ class PlanningRound:
         waypoints_enu: tuple[Vec3, ...],
         speed_m_s: float,
         depart_s: float,
+        timing: Timing | None = None,
     ) -> PlanCommit:
         """Record the own plan (made against ``constraints()``); the message to publish.
 
@@ -100,7 +108,8 @@ class PlanningRound:
         if self._own is not None:
             self.replans += 1
         own = PlanCommit(
-            self.epoch, self.me, revision, self.rank, channel, waypoints_enu, speed_m_s, depart_s
+            self.epoch, self.me, revision, self.rank, channel, waypoints_enu, speed_m_s, depart_s,
+            **timing_fields(timing),
         )
         self._own = own
         self._commits[self.me] = own
@@ -116,7 +125,8 @@ class PlanningRound:
     def commit_trajectory(self, channel: str, trajectory: Trajectory) -> PlanCommit:
         """``commit`` for a planners Trajectory (times on this epoch's plan clock)."""
         return self.commit(
-            channel, waypoints_of(trajectory), trajectory.speed_m_s, trajectory.depart_s
+            channel, waypoints_of(trajectory), trajectory.speed_m_s, trajectory.depart_s,
+            trajectory.timing,
         )
 
     def on_commit(self, commit: PlanCommit) -> list[Drop | Replan]:

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from agent.mission.config import Mission
-from agent.swarm.messages import EpochAnnounce, PlanCommit
+from agent.swarm.messages import EpochAnnounce, PlanCommit, timing_of
 from planners.allocation import (
     AllocationParams,
     capacities,
@@ -234,6 +234,7 @@ def commit_trajectory(commit: PlanCommit, shift_s: float = 0.0) -> Trajectory:
         np.asarray(commit.waypoints_enu, dtype=np.float64),
         speed_m_s=commit.speed_m_s,
         depart_s=commit.depart_s + shift_s,
+        timing=timing_of(commit),
     )
 
 

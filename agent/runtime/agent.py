@@ -196,6 +196,7 @@ class Agent:
                         self.opts.vehicle_url, timeout_s=self.opts.connect_timeout_s
                     )
                     await vehicle.wait_healthy(timeout_s=self.opts.healthy_timeout_s)
+                    await self._set_cruise(vehicle)
                     self.status = Status.WAITING
                     vehicle.set_idle(True)
                     async with asyncio.TaskGroup() as tg:
@@ -453,6 +454,21 @@ class Agent:
 
     def _swarm_flying(self) -> bool:
         return any(p.state.status in READY - {Status.JOINING} for p in self.link.peers.values())
+
+    async def _set_cruise(self, vehicle: Vehicle) -> None:
+        """MPC_XY_CRUISE = the mission's speed, so PX4 flies every plan's first leg at it.
+
+        MAVSDK sends each item's speed as a DO_CHANGE_SPEED after its waypoint, and PX4 flies
+        a mission from its start (and a new one in flight) at MPC_XY_CRUISE until the first
+        runs: 5 m/s by default, while every plan is timed at the item speed
+        (``planners.timing``). A vehicle that refuses keeps its default; the flight is then
+        slower on its first leg, and the deviation rule catches what that costs.
+        """
+        try:
+            await vehicle.set_param("MPC_XY_CRUISE", self.mission.scene.speed_m_s)
+        except VehicleError as e:
+            log.warning("%s: MPC_XY_CRUISE not set (%s): the first legs fly PX4's default",
+                        self.me, e)
 
     async def _climb(self, vehicle: Vehicle) -> None:
         """Take off over the own start to cruise altitude, through the safety gate."""

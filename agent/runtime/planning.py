@@ -328,7 +328,8 @@ class OwnPlanner:
                plan_time_s: float, cause: str, because_of: str = "") -> None:
         """Commit ``traj`` as the own next revision: published, and the own plan from now."""
         wps = tuple((float(p[0]), float(p[1]), float(p[2])) for p in traj.waypoints)
-        commit = rnd.commit(decision.allocation[self.me], wps, traj.speed_m_s, traj.depart_s)
+        commit = rnd.commit(decision.allocation[self.me], wps, traj.speed_m_s, traj.depart_s,
+                            traj.timing)
         self.discarded = False
         self._own = (traj, rnd.epoch)
         self.link.publish_commit(commit)

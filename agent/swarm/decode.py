@@ -13,6 +13,7 @@ state and live in ``agent.protocol.epoch``; this module only bounds the epoch nu
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import re
@@ -263,6 +264,7 @@ def _decode_plan(f: _Fields, lim: Limits) -> PlanCommit:
         )
     if lim.geofence is not None:
         _check_inside(wps, lim.geofence, lim.geofence_margin_m)
+    waypoint_s, track = _decode_timing(f, lim, len(wps), top_m_s)
     return PlanCommit(
         epoch=f.int_("epoch", 1, lim.max_epoch),
         uav=f.id_("uav"),
@@ -272,7 +274,44 @@ def _decode_plan(f: _Fields, lim: Limits) -> PlanCommit:
         waypoints_enu=wps,
         speed_m_s=speed,
         depart_s=f.float_("depart_s", -lim.max_depart_s, lim.max_depart_s),
+        waypoint_s=waypoint_s,
+        track_enu_t=track,
+        in_flight=f.bool_("in_flight") if f.has("in_flight") else False,
     )
+
+
+_TRACK_SPEED_SLACK = 1.5
+"""A predicted track may pass the plan's speed by this factor (the vertices are where the
+prediction puts the vehicle, rounded; none of a vehicle's flights is faster)."""
+
+
+def _decode_timing(f: _Fields, lim: Limits, k: int, top_m_s: float
+                   ) -> tuple[tuple[float, ...], tuple[tuple[float, float, float, float], ...]]:
+    """A commit's predicted flight: one time per waypoint, a track whose times increase from
+    0 and that no vehicle flies faster than the plan's top speed allows; both or neither."""
+    if not (f.has("waypoint_s") or f.has("track_enu_t")):
+        return (), ()
+    times = tuple(_as_float(t, f"plan.waypoint_s[{i}]", 0.0, lim.max_depart_s)
+                  for i, t in enumerate(f.list_("waypoint_s", lim.max_waypoints, min_len=k)))
+    if len(times) != k or any(b < a for a, b in itertools.pairwise(times)):
+        raise _Invalid(RejectReason.IMPOSSIBLE_TRAJECTORY,
+                       "plan.waypoint_s: needs one non-decreasing time per waypoint")
+    track: list[tuple[float, float, float, float]] = []
+    for i, v in enumerate(f.list_("track_enu_t", lim.max_track, min_len=2)):
+        if not isinstance(v, list) or len(v) != 4:
+            raise _Invalid(RejectReason.BAD_FIELD, f"plan.track_enu_t[{i}]: expected [e, n, u, t]")
+        e, n, u = _as_vec3(v[:3], f"plan.track_enu_t[{i}]", lim.max_coordinate_m,
+                           lim.max_altitude_m)
+        track.append((e, n, u, _as_float(v[3], f"plan.track_enu_t[{i}][3]", 0.0,
+                                         lim.max_depart_s)))
+    arr = np.array(track)
+    dt = np.diff(arr[:, 3])
+    step = np.linalg.norm(np.diff(arr[:, :3], axis=0), axis=1)
+    if arr[0, 3] != 0.0 or np.any(dt < 0.0) or np.any(
+            step > _TRACK_SPEED_SLACK * top_m_s * dt + 0.05):
+        raise _Invalid(RejectReason.IMPOSSIBLE_TRAJECTORY,
+                       "plan.track_enu_t: times must increase from 0 at a flyable speed")
+    return times, tuple(track)
 
 
 def _check_inside(wps: tuple[Vec3, ...], fence: Geofence, margin_m: float) -> None:

@@ -19,7 +19,7 @@ from typing import Any, Final
 
 import numpy as np
 
-from planners.scene import Geofence, Trajectory
+from planners.scene import Geofence, Timing, Trajectory
 
 __all__ = [
     "IDLE",
@@ -40,6 +40,8 @@ __all__ = [
     "State",
     "Status",
     "encode",
+    "timing_fields",
+    "timing_of",
     "trajectory_of",
     "waypoints_of",
 ]
@@ -103,6 +105,8 @@ class Limits:
     max_bytes: int = MAX_MESSAGE_BYTES
     max_members: int = 64
     max_waypoints: int = 64
+    max_track: int = 1024
+    """Most vertices of a PlanCommit's predicted track (tens per minute of flight)."""
     max_coordinate_m: float = 100_000.0
     """Largest |east|, |north| from the mission origin [m]."""
     max_altitude_m: float = 10_000.0
@@ -211,11 +215,39 @@ class PlanCommit:
     speed_m_s: float
     depart_s: float
     """On the epoch's plan clock [s]."""
+    waypoint_s: tuple[float, ...] = ()
+    """When the vehicle reaches each waypoint, after ``depart_s`` [s], as the committing agent
+    predicts its autopilot flies it (``planners.timing``); empty: constant ``speed_m_s``."""
+    track_enu_t: tuple[tuple[float, float, float, float], ...] = ()
+    """The predicted flight as (east, north, up [m], t after ``depart_s`` [s]) vertices, linear
+    in between: where the vehicle is when. Peers judge separation on it."""
+    in_flight: bool = False
+    """Planned from where the UAV flies (moving at ``depart_s``), not from a hover: before its
+    departure the UAV flew its previous plan, not this commit's first waypoint."""
+
+
+def timing_of(commit: PlanCommit) -> Timing | None:
+    """The commit's predicted flight (None: it flies at constant speed)."""
+    if not commit.track_enu_t:
+        return None
+    track = np.array(commit.track_enu_t, dtype=np.float64)
+    return Timing(np.array(commit.waypoint_s), track[:, 3], track[:, :3])
+
+
+def timing_fields(timing: Timing | None) -> dict[str, Any]:
+    """The wire fields of a trajectory's predicted flight (none without one)."""
+    if timing is None:
+        return {}
+    track = tuple((float(e), float(n), float(u), float(t))
+                  for (e, n, u), t in zip(timing.track, timing.track_s, strict=True))
+    return {"waypoint_s": tuple(float(t) for t in timing.waypoint_s), "track_enu_t": track,
+            "in_flight": timing.start_velocity is not None}
 
 
 def trajectory_of(commit: PlanCommit) -> Trajectory:
     """The planners' Trajectory of a commit (times on the commit's epoch plan clock)."""
-    return Trajectory(commit.uav, np.array(commit.waypoints_enu), commit.speed_m_s, commit.depart_s)
+    return Trajectory(commit.uav, np.array(commit.waypoints_enu), commit.speed_m_s,
+                      commit.depart_s, timing=timing_of(commit))
 
 
 def waypoints_of(trajectory: Trajectory) -> tuple[Vec3, ...]:
@@ -333,6 +365,11 @@ def _to_json_obj(msg: Message) -> dict[str, Any]:
             "speed_m_s": msg.speed_m_s,
             "depart_s": msg.depart_s,
         }
+        if msg.track_enu_t:
+            body["waypoint_s"] = list(msg.waypoint_s)
+            body["track_enu_t"] = [list(v) for v in msg.track_enu_t]
+        if msg.in_flight:
+            body["in_flight"] = True
     else:
         body = {"mission": msg.mission, "issued_by": msg.issued_by}
     return {"v": SCHEMA_VERSION, "type": TYPE_OF[type(msg)], **body}
