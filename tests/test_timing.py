@@ -78,7 +78,7 @@ def test_a_clipped_or_delayed_flight_is_the_same_flight(
 def _commit(traj_wp: np.ndarray, depart_s: float, **extra: object) -> PlanCommit:
     traj = fly(SCENE, "uav1", traj_wp, depart_s=depart_s)
     return PlanCommit(1, "uav1", 0, 0, "top", waypoints_of(traj), SCENE.speed_m_s, depart_s,
-                      **{**timing_fields(traj.timing), **extra})  # type: ignore[arg-type]
+                      **{**timing_fields(traj.timing), **extra})
 
 
 def test_a_peer_rebuilds_the_committed_flight_from_the_wire() -> None:
