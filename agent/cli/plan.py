@@ -81,6 +81,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="override allocation.seed (the round's shared seed)")
 
 
+
+TRACK_STEP_S = 0.5
+"""``track_enu_t``'s sampling period [s] (CONTRACTS.md: at least every 0.5 s)."""
+
+
+def _timing(traj: Trajectory) -> dict[str, Any]:
+    """``times_s`` and ``track_enu_t`` of a trajectory timed by the flight model (none at
+    constant speed): when each waypoint is reached, and ``[t_s, e, n, u]`` every 0.5 s from
+    the departure to the stop at the target."""
+    if traj.timing is None:
+        return {}
+    ts = [*np.arange(traj.depart_s, traj.arrive_s, TRACK_STEP_S).tolist(), traj.arrive_s]
+    track = [[round(t, 3), *(round(float(c), 3) for c in traj.position_at(t))] for t in ts]
+    return {"times_s": [round(float(t), 3) for t in traj.times()], "track_enu_t": track}
+
+
 def _round(values: Any, decimals: int) -> list[Any]:
     rounded: list[Any] = np.round(np.asarray(values, dtype=np.float64), decimals).tolist()
     return rounded
@@ -116,6 +132,7 @@ def plan_document(mission: Mission, plan: PlanLike, seed: int) -> dict[str, Any]
                 waypoints_geodetic=[[round(lat, 9), round(lon, 9), round(alt, 3)]
                                     for lat, lon, alt in geo.tolist()],
                 length_m=round(traj.length_m, 3),
+                **_timing(traj),
             )
         else:
             entry.update(waypoints_enu=[], waypoints_geodetic=[], length_m=None)

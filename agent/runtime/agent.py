@@ -62,6 +62,7 @@ from agent.runtime.clock import MissionClock, PlanClocks
 from agent.runtime.events import EventLog
 from agent.runtime.heal import heal
 from agent.runtime.hold import DepartureHold
+from agent.runtime.lag import LoopLag
 from agent.runtime.link import SwarmLink
 from agent.runtime.memory import release_free_memory
 from agent.runtime.ownship import ALT_TOLERANCE_M, Ownship
@@ -206,6 +207,7 @@ class Agent:
                         tg.create_task(heal(self.link), name="heal")
                         tg.create_task(self._notify_ready(notifier), name="ready")
                         tg.create_task(self._lifecycle(vehicle), name="lifecycle")
+                        tg.create_task(LoopLag(self._report_lag).run(), name="loop-lag")
                 finally:
                     notifier.stopping(f"{self.me}: stopping")
                     self.status = Status.STOPPING
@@ -454,6 +456,11 @@ class Agent:
 
     def _swarm_flying(self) -> bool:
         return any(p.state.status in READY - {Status.JOINING} for p in self.link.peers.values())
+
+    def _report_lag(self, lag_s: float) -> None:
+        """A late event loop: every schedule of this agent slipped by as much."""
+        log.warning("%s: event loop ran %.2f s late", self.me, lag_s)
+        self.events.emit("loop_lag", lag_s=round(lag_s, 3))
 
     async def _set_cruise(self, vehicle: Vehicle) -> None:
         """MPC_XY_CRUISE = the mission's speed, so PX4 flies every plan's first leg at it.

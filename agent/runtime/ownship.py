@@ -23,6 +23,7 @@ from agent.mission.config import Mission
 from agent.runtime.clock import PlanClocks
 from agent.runtime.events import EventLog
 from agent.runtime.peers import OwnReport
+from planners.flight_takeoff import predict_takeoff
 
 __all__ = ["ALT_TOLERANCE_M", "Ownship"]
 
@@ -94,10 +95,18 @@ class Ownship:
             return 0.0
         climbed = vs.relative_altitude_m if vs.in_air and math.isfinite(vs.relative_altitude_m) \
             else 0.0
+        if self.mission.scene.flight is not None:  # PX4's spool-up and climb, as it flies them
+            up = predict_takeoff(max(0.0, cruise - climbed), self.mission.scene.flight,
+                                 armed_before_s=1e3 if vs.in_air else 0.0).reached_s
+            return up if math.isfinite(up) else 0.0
         return max(0.0, cruise - climbed) / _CLIMB_M_S + (0.0 if vs.in_air else _SPOOL_UP_S)
 
     def spin_up_s(self) -> float:
-        """How much later than from cruise speed a plan from a hover is flown: v/(2a) [s]."""
+        """How much later than from cruise speed a plan from a hover is flown [s]: v/(2a) on
+        the constant-speed clock; none when plans are timed by the flight model, whose clock
+        starts at the start command."""
+        if self.mission.scene.flight is not None:
+            return 0.0
         return self.mission.scene.speed_m_s / (2 * _ACCEL_M_S2)
 
     def position_age_s(self) -> float:

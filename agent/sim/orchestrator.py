@@ -14,8 +14,9 @@ and stop when every live UAV has reached its target (its own ``target_reached`` 
 latest plan AND the ground truth
 within :data:`agent.sim.report.TARGET_TOLERANCE_M` of that plan's target; a vehicle whose agent is
 gone or frozen must have arrived by ground truth too, or come to rest for :data:`SETTLED_S`) and
-no fault is pending, or when ``duration_s`` has passed. Then every process is
-stopped (see :mod:`agent.sim.procs`) and the files are read into the report.
+no fault is pending, when ``duration_s`` has passed, or when the machine does not keep up with
+the speedup (``agent.sim.report.timing_kept``; before the go that refuses the flight). Then
+every process is stopped (see :mod:`agent.sim.procs`) and the files are read into the report.
 
 A joining UAV gets a new vehicle at a free spot of the start area (chosen when the schedule is
 checked) and an agent with no extra flags: its id is not in the mission's fleet, and like a real
@@ -44,18 +45,25 @@ import sys
 import tempfile
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal, TextIO
+from typing import Any, TextIO
 
 import pymap3d
 
 from agent.errors import SimFailure, SimInterrupted
 from agent.sim.faults import VEHICLE_KINDS, Fault
 from agent.sim.liveview import listening, watch_argv, watch_url
+from agent.sim.member import SimUav
 from agent.sim.mission import MissionView
 from agent.sim.options import SimOptions, SimOutcome
-from agent.sim.procs import ManagedProcess, PortPool, Supervisor, signals_raise, tail_text
+from agent.sim.procs import (
+    ManagedProcess,
+    PortPool,
+    Supervisor,
+    failure_text,
+    signals_raise,
+    tail_text,
+)
 from agent.sim.px4 import launch_px4, px4_clocks
 from agent.sim.report import (
     FaultRecord,
@@ -95,42 +103,6 @@ takes 3.3 s."""
 (sim clock) [s] has finished what it will do: the run need not wait for it."""
 
 
-@dataclass
-class _Uav:
-    uav: str
-    sysid: int
-    start: tuple[float, float]
-    udp_port: int
-    zenoh_port: int
-    control_port: int
-    events_path: Path
-    track_path: Path
-    joined: bool = False
-    vehicle: ManagedProcess | None = None
-    """The vehicle simulator, or the PX4 instance with ``--px4``."""
-    relay: ManagedProcess | None = None
-    """With ``--px4``: the MAVLink relay that writes the ground truth (:mod:`sitl.relay`)."""
-    px4_instance: int | None = None
-    agent: ManagedProcess | None = None
-    agent_fate: Literal["running", "killed", "frozen", "crashed"] = "running"
-    vehicle_fate: Literal["running", "killed", "crashed"] = "running"
-    events: list[dict[str, Any]] = field(default_factory=list)
-    anchor: tuple[float, float, float] | None = None
-    """Where the vehicle was when it last moved more than SETTLED_MOVE_M (ENU) [m]."""
-    moved_t_s: float = 0.0
-    last_t_s: float = 0.0
-    event_tail: EventTail | None = None
-    track_tail: TrackTail | None = None
-
-    @property
-    def endpoint(self) -> str:
-        return f"tcp/127.0.0.1:{self.zenoh_port}"
-
-    def agent_live(self) -> bool:
-        """Running and not frozen: expected to take part in the swarm."""
-        return self.agent_fate == "running"
-
-
 class _Run:
     """State of one run; :func:`run_sim` is its only user."""
 
@@ -141,7 +113,7 @@ class _Run:
         self.out = out
         self.ports = PortPool()
         self.clock_epoch = time.time()
-        self.uavs: dict[str, _Uav] = {}
+        self.uavs: dict[str, SimUav] = {}
         self.board = StatusBoard()
         self.renderer = StatusRenderer(sys.stderr, tty=sys.stderr.isatty())
         self.fault_records: list[FaultRecord] = []
@@ -160,8 +132,8 @@ class _Run:
 
     # ------------------------------------------------------------------ launching
 
-    def _new_uav(self, uav: str, start: tuple[float, float], joined: bool) -> _Uav:
-        slot = _Uav(
+    def _new_uav(self, uav: str, start: tuple[float, float], joined: bool) -> SimUav:
+        slot = SimUav(
             uav=uav,
             sysid=len(self.uavs) + 1,
             start=start,
@@ -178,7 +150,7 @@ class _Run:
         self.board.add(uav)
         return slot
 
-    def _launch_vehicle(self, sup: Supervisor, u: _Uav) -> None:
+    def _launch_vehicle(self, sup: Supervisor, u: SimUav) -> None:
         lat, lon, alt = pymap3d.enu2geodetic(u.start[0], u.start[1], 0.0, *self.mission.origin)
         if self.opts.px4 is not None:
             taken = [p.px4_instance for p in self.uavs.values() if p.px4_instance is not None]
@@ -200,7 +172,7 @@ class _Run:
         ]  # fmt: skip
         u.vehicle = sup.start(f"vehicle {u.uav}", argv, f"vehicle-{u.uav}.log")
 
-    def _launch_agent(self, sup: Supervisor, u: _Uav, peers: Sequence[_Uav]) -> None:
+    def _launch_agent(self, sup: Supervisor, u: SimUav, peers: Sequence[SimUav]) -> None:
         argv = [
             self.opts.python, "-m", "agent", "run",
             "--mission", str(self.opts.mission_path.resolve()),
@@ -250,6 +222,7 @@ class _Run:
                 if u.anchor is None or math.dist(enu, u.anchor) > SETTLED_MOVE_M:
                     u.anchor, u.moved_t_s = enu, row.t_s
                 u.last_t_s = row.t_s
+            self.board.vehicle_lost_s = max(self.board.vehicle_lost_s, u.track_tail.lost_s)
             self._check_exits(u)
 
     def close_tails(self) -> None:
@@ -264,7 +237,7 @@ class _Run:
         )
         return (float(e), float(n), float(up))
 
-    def _check_exits(self, u: _Uav) -> None:
+    def _check_exits(self, u: SimUav) -> None:
         for proc, role in ((u.agent, "agent"), (u.vehicle, "vehicle"), (u.relay, "vehicle")):
             if proc is None or proc.expected_exit or proc.running():
                 continue
@@ -291,6 +264,7 @@ class _Run:
             f"wall {t_go:6.1f} s since go  x{self.opts.speedup:g}  "
             f"faults {done}/{len(self.opts.faults)}"
         )
+        header += self.board.lag_text()
         self.renderer.draw(header, self.board.lines(), time.time())
 
     # ------------------------------------------------------------------ start and go
@@ -320,12 +294,16 @@ class _Run:
             time.sleep(POLL_S)
 
     @staticmethod
-    def _seen_joined(u: _Uav) -> set[str]:
+    def _seen_joined(u: SimUav) -> set[str]:
         return {str(e.get("uav")) for e in u.events if e.get("kind") == "member_joined"}
 
     def give_go(self, sup: Supervisor) -> None:
         """Start the go (``swarmplan go``, as an operator gives it); the fault clock starts
         now."""
+        if self.go_wall is None and not self.board.keeps_up():
+            raise SimFailure(f"refused x{self.opts.speedup:g}: this machine does not keep up "
+                             f"with it before the go ({self.board.lag_text().strip()}): nothing "
+                             "was flown; rerun with a lower --speedup")
         argv = [self.opts.python, "-m", "agent", "go", str(self.opts.mission_path.resolve())]
         for u in self.uavs.values():
             argv += ["--connect", u.endpoint]
@@ -416,7 +394,7 @@ class _Run:
         )
         log.info("fault %s %s at sim t=%.2f s", f.kind, f.uav, t_s)
 
-    def _control(self, u: _Uav, command: str) -> None:
+    def _control(self, u: SimUav, command: str) -> None:
         """Send a fault command to ``u``'s vehicle; an unanswered one is a problem of the run."""
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
             sock.settimeout(CONTROL_TIMEOUT_S)
@@ -448,7 +426,7 @@ class _Run:
 
     # ------------------------------------------------------------------ the end
 
-    def arrived(self, u: _Uav) -> bool:
+    def arrived(self, u: SimUav) -> bool:
         settled = u.anchor is not None and u.last_t_s - u.moved_t_s >= SETTLED_S
         return uav_finished(
             u.events, u.uav, self.board.uavs[u.uav].position, u.agent_live(), settled
@@ -479,19 +457,13 @@ class _Run:
                 return "all_reached"
             if time.time() >= end:
                 return "duration"
+            if not self.board.keeps_up():  # clocks drifted apart: stopped, not flown on
+                return "lag"
             nxt = self.go_wall + self.pending[0].at_s if self.pending else math.inf
             time.sleep(max(0.0, min(POLL_S, nxt - time.time())))
 
     def _failure_text(self, what: str) -> str:
-        parts = [what]
-        for u in self.uavs.values():
-            for proc in (u.vehicle, u.agent):
-                if proc is not None and not proc.running():
-                    parts.append(
-                        f"--- {proc.name} (exit {proc.popen.returncode}), "
-                        f"last lines of {proc.log_path}:\n{tail_text(proc.log_path)}"
-                    )
-        return "\n".join(parts)
+        return failure_text(what, [p for u in self.uavs.values() for p in (u.vehicle, u.agent)])
 
     # ------------------------------------------------------------------ outputs
 

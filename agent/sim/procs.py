@@ -23,7 +23,7 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import FrameType, TracebackType
@@ -34,6 +34,7 @@ __all__ = [
     "ManagedProcess",
     "PortPool",
     "Supervisor",
+    "failure_text",
     "group_alive",
     "signals_raise",
     "tail_text",
@@ -144,6 +145,16 @@ def group_alive(pgid: int) -> bool:
     except PermissionError:
         return True
     return True
+
+
+def failure_text(what: str, procs: Iterable[ManagedProcess | None]) -> str:
+    """``what`` failed, with the last log lines of every process of ``procs`` that exited."""
+    parts = [what]
+    for proc in procs:
+        if proc is not None and not proc.running():
+            parts.append(f"--- {proc.name} (exit {proc.popen.returncode}), "
+                         f"last lines of {proc.log_path}:\n{tail_text(proc.log_path)}")
+    return "\n".join(parts)
 
 
 def tail_text(path: Path, lines: int = 20) -> str:

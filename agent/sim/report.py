@@ -20,6 +20,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
+import numpy as np
+
 from agent.sim.track import (
     Separation,
     ThreatCircle,
@@ -315,6 +317,36 @@ def _r(x: float, nd: int = 3) -> float | None:
     return round(x, nd) if math.isfinite(x) else None
 
 
+AGENT_LAG_LIMIT_S = 1.0
+"""An agent whose event loop ran later than this [s, wall] flew on schedules that had slipped
+as much: its State, lease and reaction-horizon timers all assume a loop that keeps up."""
+VEHICLE_LOST_LIMIT_S = 0.5
+"""Simulated time a vehicle may lose in all [s]: a vehicle whose steps fall too far behind the
+shared clock skips ahead (``sitl.vehicle``), so it flew less than its plan's clock ran."""
+TRACK_GAP_S = 0.25
+"""A gap between two ground-truth samples beyond this is time the vehicle lost [s, sim]; the
+simulators write one every 0.1 s."""
+
+
+def timing_kept(events: Sequence[Event], tracks: Mapping[str, UavTrack],
+                frozen: Iterable[str] = ()) -> dict[str, Any]:
+    """Whether the machine kept up with the speedup: the agents' worst event-loop lag (their
+    ``loop_lag`` events; not of an agent ``sim`` froze, whose loop stood still on purpose) and
+    the simulated time the vehicles lost (gaps in their tracks)."""
+    still = set(frozen)
+    lag = max((float(e["lag_s"]) for e in events if e.get("kind") == "loop_lag"
+               and e.get("observer") not in still
+               and isinstance(e.get("lag_s"), int | float)), default=0.0)
+    lost: dict[str, float] = {}
+    for uav, track in tracks.items():
+        gaps = np.diff(track.t_s)
+        lost[uav] = float(np.sum(gaps[gaps > TRACK_GAP_S])) if len(gaps) else 0.0
+    worst = max(lost.values(), default=0.0)
+    return {"agent_loop_lag_max_s": round(lag, 3), "vehicle_time_lost_s": round(worst, 3),
+            "vehicle_time_lost_by_uav_s": {u: round(v, 3) for u, v in lost.items() if v > 0.0},
+            "kept_up": lag <= AGENT_LAG_LIMIT_S and worst <= VEHICLE_LOST_LIMIT_S}
+
+
 def build_report(
     *,
     mission: str,
@@ -360,6 +392,14 @@ def build_report(
     problems.extend(f"epoch {e}: agents disagree on the allocation digest" for e in sorted(split))
     problems.extend(unexpected_exits)
 
+    timing = timing_kept(ordered, tracks, (f.uav for f in faults if f.kind == "freeze"))
+    if not timing["kept_up"]:
+        problems.append(
+            f"the machine did not keep up with x{speedup:g} (agent loop up to "
+            f"{timing['agent_loop_lag_max_s']:.2f} s late, vehicles lost "
+            f"{timing['vehicle_time_lost_s']:.1f} s of simulated time): rerun with a lower "
+            "--speedup")
+
     replans = [lat.as_dict(speedup) for f in faults for lat in replan_latencies(f, ordered)]
     summary: dict[str, Any] = {
         "ok": not problems,
@@ -382,6 +422,7 @@ def build_report(
         "replan_worst_wall_s": _worst_per_fault(replans),
         "plans_by_cause": plan_causes(ordered),
         "unexpected_exits": list(unexpected_exits),
+        "timing": timing,
     }
     return {
         "mission": mission,

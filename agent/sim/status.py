@@ -16,7 +16,12 @@ from typing import Any, BinaryIO, TextIO
 
 import numpy as np
 
-from agent.sim.report import parse_event
+from agent.sim.report import (
+    AGENT_LAG_LIMIT_S,
+    TRACK_GAP_S,
+    VEHICLE_LOST_LIMIT_S,
+    parse_event,
+)
 from agent.sim.track import TrackRow
 
 __all__ = [
@@ -78,6 +83,8 @@ class TrackTail:
         self._uav = uav
         self._cols: dict[str, int] | None = None
         self.latest: TrackRow | None = None
+        self.lost_s = 0.0
+        """Simulated time missing between samples (a vehicle that fell behind skips) [s]."""
 
     def close(self) -> None:
         self._reader.close()
@@ -102,6 +109,8 @@ class TrackTail:
             except (KeyError, IndexError, ValueError):
                 continue
             if self.latest is None or row.t_s >= self.latest.t_s:
+                if self.latest is not None and row.t_s - self.latest.t_s > TRACK_GAP_S:
+                    self.lost_s += row.t_s - self.latest.t_s
                 self.latest = row
         return self.latest
 
@@ -153,6 +162,22 @@ class StatusBoard:
     """What the status lines show, kept up to date from events and ground truth."""
 
     uavs: dict[str, _UavStatus] = field(default_factory=dict)
+    loop_lag_s: float = 0.0
+    """The worst event-loop lag an agent reported (not a frozen one's) [s, wall]."""
+    vehicle_lost_s: float = 0.0
+    """The most simulated time a vehicle lost (gaps in its track) [s]."""
+
+    def keeps_up(self) -> bool:
+        """Whether the machine keeps up with the speedup (``agent.sim.report``'s limits)."""
+        return (self.loop_lag_s <= AGENT_LAG_LIMIT_S
+                and self.vehicle_lost_s <= VEHICLE_LOST_LIMIT_S)
+
+    def lag_text(self) -> str:
+        """What the header says about the lag ("" while there is none)."""
+        if self.loop_lag_s <= 0.0 and self.vehicle_lost_s <= 0.0:
+            return ""
+        return (f"  LAG: agent loop {self.loop_lag_s:.2f} s late, vehicles lost "
+                f"{self.vehicle_lost_s:.1f} s")
 
     def add(self, uav: str) -> None:
         self.uavs.setdefault(uav, _UavStatus())
@@ -172,6 +197,8 @@ class StatusBoard:
             return
         st = self.uavs[who]
         kind = ev.get("kind")
+        if kind == "loop_lag" and st.fate != "frozen" and isinstance(ev.get("lag_s"), int | float):
+            self.loop_lag_s = max(self.loop_lag_s, float(ev["lag_s"]))
         if isinstance(ev.get("epoch"), int) and kind in ("epoch", "allocation"):
             st.epoch = max(st.epoch or 0, int(ev["epoch"]))
         if kind == "allocation" and isinstance(ev.get("channel"), str):

@@ -78,6 +78,11 @@ def print_summary(out: TextIO, report: dict[str, Any], logs: Path | None) -> Non
         w(line)
     inside = "no sample inside" if s["threat_ok"] else f"{s['threat_samples']} samples inside"
     w(f"  threats: {inside}\n")
+    timing = s.get("timing")
+    if timing is not None:
+        w(f"  timing at x{report['speedup']:g}: {'kept up' if timing['kept_up'] else 'NOT KEPT UP'}"
+          f" (agent loop up to {timing['agent_loop_lag_max_s']:.2f} s late, vehicles lost "
+          f"{timing['vehicle_time_lost_s']:.1f} s of simulated time)\n")
     if s["epochs"]:
         w(
             f"  epochs {s['epochs'][0]}..{s['epochs'][-1]}: digests "
