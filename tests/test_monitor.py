@@ -1,4 +1,5 @@
-"""agent.protocol.monitor: the last-resort conflict monitor's decisions, pure cases."""
+"""agent.protocol.monitor and agent.runtime.guard: the last-resort conflict monitor's
+decisions, pure cases."""
 
 from __future__ import annotations
 
@@ -13,6 +14,8 @@ from agent.protocol.monitor import (
     must_hold,
     reaction_horizon_s,
 )
+from agent.runtime.guard import Guard
+from agent.swarm.messages import State, Status
 
 D_S = 20.0
 
@@ -64,3 +67,46 @@ def test_exactly_one_of_a_conflicting_pair_holds(x: float, y: float, vx: float, 
     d, _ = closest_approach(a, b, 4.0)
     holders = [u for u, _ in conflicts([a, b], D_S, 4.0)]
     assert holders == (["uav10"] if d < D_S else [])  # natural order: uav1 before uav10
+
+
+def _state(uav: str, pos: tuple[float, float, float], vel: tuple[float, float, float],
+           status: Status = Status.FLYING, link_up: bool = True) -> State:
+    return State(uav=uav, instance="i", position_enu=pos, geodetic=None, velocity_enu=vel,
+                 battery_fraction=1.0, status=status, epoch=1, digest="ab",
+                 vehicle_link_up=link_up)
+
+
+def test_the_runtime_guard_holds_the_lower_uav_on_a_head_on_course() -> None:
+    guard = Guard(safe_distance_m=20.0, state_rate_hz=5.0, speed_m_s=10.0)
+    me = Reach("uav2", (0.0, 0.0, 30.0), (10.0, 0.0, 0.0))
+    ahead = _state("uav1", (60.0, 0.0, 30.0), (-10.0, 0.0, 0.0))
+    hit = guard.check(me, ahead)
+    assert hit is not None and hit.uav == "uav1" and hit.distance_m < 20.0
+    # the higher-priority one flies on: the lower one's hold resolves it
+    assert guard.check(Reach("uav1", (60.0, 0.0, 30.0), (-10.0, 0.0, 0.0)),
+                       _state("uav2", (0.0, 0.0, 30.0), (10.0, 0.0, 0.0))) is None
+    # a UAV still on the ground, or whose vehicle link is down (stale position), is not judged
+    assert guard.check(me, _state("uav1", (60.0, 0.0, 30.0), (-10.0, 0.0, 0.0),
+                                  Status.WAITING)) is None
+    assert guard.check(me, _state("uav1", (60.0, 0.0, 30.0), (-10.0, 0.0, 0.0),
+                                  link_up=False)) is None
+
+
+def test_the_guard_looks_further_ahead_when_the_clock_runs_faster() -> None:
+    # at x8 a State is 8 times older in mission seconds: a 150 m gap closing at 20 m/s is
+    # within the horizon there, not at x1
+    me = Reach("uav2", (0.0, 0.0, 30.0), (10.0, 0.0, 0.0))
+    ahead = _state("uav1", (150.0, 0.0, 30.0), (-10.0, 0.0, 0.0))
+    assert Guard(20.0, 5.0, 10.0, speedup=1.0).check(me, ahead) is None
+    assert Guard(20.0, 5.0, 10.0, speedup=8.0).check(me, ahead) is not None
+
+
+def test_a_holding_or_arrived_peer_is_an_obstacle_for_a_higher_uav_too() -> None:
+    guard = Guard(safe_distance_m=20.0, state_rate_hz=5.0, speed_m_s=10.0)
+    me = Reach("uav1", (0.0, 0.0, 30.0), (10.0, 0.0, 0.0))
+    for status in (Status.HOLDING, Status.ARRIVED):
+        hit = guard.check(me, _state("uav9", (30.0, 5.0, 30.0), (0.0, 0.0, 0.0), status))
+        assert hit is not None and hit.uav == "uav9"
+    # passing it 25 m abeam is no conflict
+    assert guard.check(me, _state("uav9", (30.0, 25.0, 30.0), (0.0, 0.0, 0.0),
+                                  Status.HOLDING)) is None

@@ -35,12 +35,12 @@ FLIGHTS = {
         MISSION, ("--clock-skew", "uav1=4.0", "--clock-skew", "uav3=-2.5")
     ),
     "test_kill_agent_mid_flight_survivors_replan_around_the_ghost": Flight(
-        MISSION, ("--kill-agent", "uav2@6")
+        MISSION, ("--kill-agent", "uav2@8")
     ),
-    "test_kill_uav_survivors_replan": Flight(MISSION, ("--kill-uav", "uav4@5")),
-    "test_join_mid_flight": Flight(MISSION, ("--join", "uav5@4")),
+    "test_kill_uav_survivors_replan": Flight(MISSION, ("--kill-uav", "uav4@7")),
+    "test_join_mid_flight": Flight(MISSION, ("--join", "uav5@6")),
     "test_freeze_and_thaw_rejoins_cleanly": Flight(
-        MISSION, ("--freeze", "uav1@3", "--thaw", "uav1@7")
+        MISSION, ("--freeze", "uav1@5", "--thaw", "uav1@9")
     ),
 }
 

@@ -32,19 +32,20 @@ pytestmark = [
 Event = dict[str, Any]
 
 PLAN_CAUSES = {"first", "conflict", "deviation", "link_back", "refused", "upload_failed",
-               "discarded", "margin", "late", "peer_off_plan", "non_member", "untrusted"}
+               "discarded", "margin", "late", "peer_off_plan", "non_member", "untrusted",
+               "conflict_hold"}
 """Every cause a plan event may carry (agent.runtime.planning.ReplanSignal)."""
 
 FLIGHTS = {
     "test_two_lost_at_once_then_the_announcer_mid_round_and_a_refused_upload": Flight(
         DATA / "faults-4uav.yaml",
-        ("--reject-upload", "uav2@3", "--kill-agent", "uav4@4", "--kill-uav", "uav3@4",
-         "--kill-agent", "uav1@4.2"),
+        ("--reject-upload", "uav2@5", "--kill-agent", "uav4@6", "--kill-uav", "uav3@6",
+         "--kill-agent", "uav1@6.2"),
     ),
     "test_upload_timeout_vehicle_link_loss_and_hostile_messages": Flight(
         DATA / "faults-3uav.yaml",
-        ("--timeout-upload", "uav2@3", "--kill-agent", "uav1@4", "--link-down", "uav3@6",
-         "--hostile", "uav1@8", "--link-up", "uav3@10"),
+        ("--timeout-upload", "uav2@5", "--kill-agent", "uav1@6", "--link-down", "uav3@8",
+         "--hostile", "uav1@10", "--link-up", "uav3@12"),
     ),
 }
 

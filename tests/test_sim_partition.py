@@ -40,9 +40,9 @@ SPEEDUP = 5.0
 SUBNET = "10.199.{}.{}"
 ZENOH_PORT = 7447
 MAVLINK_PORT = 14540
-CUT_AT_S = 7.0
+CUT_AT_S = 9.0
 """Wall seconds after every agent reported its go: uav3's link goes down."""
-HEAL_AT_S = 14.0
+HEAL_AT_S = 16.0
 """... and comes back (7 s wall, 35 s of flight at x5: agents reopen Zenoh after 4 s silent)."""
 DURATION_S = 70.0
 SETTLE_WAIT_S = 5.0

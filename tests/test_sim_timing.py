@@ -50,6 +50,7 @@ def test_the_live_board_says_lag_and_stops_keeping_up() -> None:
     assert not board.keeps_up() and "LAG: agent loop" in board.lag_text()
     frozen = StatusBoard()
     frozen.set_fate("uav2", "frozen")
+    frozen.set_fate("uav2", None)  # thawed: it reports the pause now
     frozen.on_event({"kind": "loop_lag", "observer": "uav2", "lag_s": 30.0})
     assert frozen.keeps_up()
 

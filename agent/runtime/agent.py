@@ -57,9 +57,11 @@ from agent.errors import VehicleError
 from agent.mission.config import Mission
 from agent.protocol.departure import is_departure_epoch
 from agent.protocol.epoch import Adopt, EpochParams, PlanningRound, Replan
+from agent.protocol.monitor import Conflict, Reach
 from agent.protocol.round import RoundDecision, commit_trajectory, decide
 from agent.runtime.clock import MissionClock, PlanClocks
 from agent.runtime.events import EventLog
+from agent.runtime.guard import Guard
 from agent.runtime.heal import heal
 from agent.runtime.hold import DepartureHold
 from agent.runtime.lag import LoopLag
@@ -171,6 +173,9 @@ class Agent:
         self.watch = FlightWatch(self.me, mission, link, clocks, self.ownship, self.planner,
                                  self.hold, self.events, self.replan, lambda: self.decision,
                                  self.set_status)
+        self.guard = Guard(mission.scene.safe_distance_m, mission.agent.state_rate_hz,
+                           mission.scene.speed_m_s, clocks.speedup)
+        self._background: set[asyncio.Task[None]] = set()
 
     @property
     def link(self) -> SwarmLink:
@@ -269,6 +274,15 @@ class Agent:
         self.replan.wake()
 
     def on_peer_state(self, state: State, now_s: float) -> None:
+        if self.status is Status.FLYING:
+            pos = self.ownship.enu()
+            if pos is not None:
+                me = Reach(self.me, pos, self.ownship.velocity_enu(),
+                           age_s=self.ownship.position_age_s() * self.guard.speedup)
+                conflict = self.guard.check(me, state)
+                if conflict is not None:
+                    self._conflict_hold(conflict)
+                    return
         if self._hover_across_own(state.uav, now_s):
             log.info("%s: %s hovers off its plan across the own: replanning", self.me, state.uav)
             self.events.emit("peer_off_plan", uav=state.uav)
@@ -456,6 +470,28 @@ class Agent:
 
     def _swarm_flying(self) -> bool:
         return any(p.state.status in READY - {Status.JOINING} for p in self.link.peers.values())
+
+    def _conflict_hold(self, conflict: Conflict) -> None:
+        """Brake into HOLD now (``agent.runtime.guard``), tell the swarm, plan from the hover."""
+        log.warning("%s: %s predicted %.1f m away in %.1f s: holding", self.me, conflict.uav,
+                    conflict.distance_m, conflict.in_s)
+        self.events.emit("conflict_hold", uav=conflict.uav,
+                         distance_m=round(conflict.distance_m, 2), in_s=round(conflict.in_s, 2))
+        self.set_status(Status.HOLDING)
+        vehicle = self.ownship.vehicle
+
+        async def brake() -> None:
+            if vehicle is not None:
+                try:
+                    await vehicle.hold(timeout_s=2.0)
+                except VehicleError as e:
+                    log.error("%s: hold for the conflict with %s failed: %s", self.me,
+                              conflict.uav, e)
+            self.replan.force("conflict_hold")
+
+        task = asyncio.get_running_loop().create_task(brake(), name="conflict-hold")
+        self._background.add(task)
+        task.add_done_callback(self._background.discard)
 
     def _report_lag(self, lag_s: float) -> None:
         """A late event loop: every schedule of this agent slipped by as much."""

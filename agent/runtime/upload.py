@@ -11,6 +11,8 @@ import asyncio
 import logging
 from collections.abc import Callable
 
+import numpy as np
+
 from agent.autopilot.safety_gate import ApprovedMission, UploadLimits, check_mission
 from agent.errors import VehicleError
 from agent.mission.config import Mission
@@ -34,18 +36,32 @@ _REFUSED_RETRY_S = 0.5
 """Pause after the safety gate refused a plan, before planning again [s, wall]."""
 
 
-def from_just_ahead(traj: Trajectory, lead_s: float) -> Trajectory:
-    """``traj`` from where it will be ``lead_s`` after departure: the in-flight mission.
+FIRST_ITEM_M = 35.0
+"""An in-flight mission's first item lies at least this far along the plan ahead of where the
+vehicle is [m]. PX4 flies through a waypoint only within its acceptance radius; one much
+closer than its turn radius (v^2 / a: 33 m at 10 m/s) and off the heading it cannot hit, and it
+orbits it slowing down: on the PX4-faithful sitl an item 12 m ahead and 25 degrees off took a
+vehicle from 9.2 to 0.3 m/s (20 m off its plan, and within d_s of a peer)."""
 
-    Its first item lies a little ahead on the first leg, so a vehicle that is at (or slightly
-    past) the plan's start flies on instead of turning back. Only the first item changes; the
-    schedule is the plan's. (Starting at the second waypoint instead made the check treat the
-    UAV as waiting there until the plan reached it, a phantom conflict.)
+
+def from_just_ahead(traj: Trajectory, lead_s: float, at_s: float | None = None) -> Trajectory:
+    """``traj`` from where it will be ``lead_s`` after ``at_s`` (default: the departure), and
+    at least :data:`FIRST_ITEM_M` along it: the in-flight mission.
+
+    Its first item lies ahead on the plan, so a vehicle that is at (or slightly past) the
+    plan's start flies on instead of turning back. Only the head changes; the schedule is the
+    plan's. (Starting at the second waypoint instead made the check treat the UAV as waiting
+    there until the plan reached it, a phantom conflict.) A plan shorter than that is flown
+    whole.
     """
-    first_leg_s = float(traj.times()[1] - traj.depart_s)
-    if first_leg_s <= 2 * lead_s:
-        return traj
-    return traj.clip_from(traj.depart_s + lead_s)
+    t0 = traj.depart_s if at_s is None else max(at_s, traj.depart_s)
+    pts, ts = traj.timed()
+    along = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))))
+    s0 = float(np.interp(t0, ts, along))
+    if along[-1] - s0 <= FIRST_ITEM_M:
+        return traj if at_s is None else traj.clip_from(t0)
+    t_far = float(np.interp(s0 + FIRST_ITEM_M, along, ts))
+    return traj.clip_from(max(t0 + lead_s, t_far))
 
 
 class Uploader:
@@ -75,7 +91,7 @@ class Uploader:
             # Planning (or a failed upload) took longer than the plan's lead: its start is
             # behind the vehicle now. Fly it from where it is due next, on its own schedule,
             # instead of turning back to the start (seen on a CPU-starved 2-core run).
-            flown = traj.clip_from(traj.depart_s + late_s + LEAD_S)
+            flown = from_just_ahead(traj, LEAD_S, at_s=traj.depart_s + late_s)
         findings: list[str] = []
         approved = None
         for candidate in (traj, flown) if flown is not traj else (traj,):

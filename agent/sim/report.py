@@ -68,6 +68,7 @@ PLAN_CAUSES: Mapping[str, str] = {
     "peer_off_plan": "a lower-priority UAV hovers across it",
     "non_member": "a UAV of another epoch committed across it",
     "untrusted": "its own telemetry was stale: tried again",
+    "conflict_hold": "the conflict monitor held it: a peer was predicted within d_s",
 }
 """Why an agent planned (the ``cause`` of its ``plan`` events), in words for the summary."""
 

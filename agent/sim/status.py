@@ -166,6 +166,9 @@ class StatusBoard:
     """The worst event-loop lag an agent reported (not a frozen one's) [s, wall]."""
     vehicle_lost_s: float = 0.0
     """The most simulated time a vehicle lost (gaps in its track) [s]."""
+    frozen: set[str] = field(default_factory=set)
+    """UAVs whose agent sim froze at some time: their loop stood still on purpose, and the
+    thawed agent reports the pause."""
 
     def keeps_up(self) -> bool:
         """Whether the machine keeps up with the speedup (``agent.sim.report``'s limits)."""
@@ -185,6 +188,8 @@ class StatusBoard:
     def set_fate(self, uav: str, fate: str | None) -> None:
         self.add(uav)
         self.uavs[uav].fate = fate
+        if fate == "frozen":
+            self.frozen.add(uav)
 
     def set_position(self, uav: str, enu: tuple[float, float, float] | None) -> None:
         self.add(uav)
@@ -197,7 +202,8 @@ class StatusBoard:
             return
         st = self.uavs[who]
         kind = ev.get("kind")
-        if kind == "loop_lag" and st.fate != "frozen" and isinstance(ev.get("lag_s"), int | float):
+        if kind == "loop_lag" and who not in self.frozen and isinstance(ev.get("lag_s"),
+                                                                      int | float):
             self.loop_lag_s = max(self.loop_lag_s, float(ev["lag_s"]))
         if isinstance(ev.get("epoch"), int) and kind in ("epoch", "allocation"):
             st.epoch = max(st.epoch or 0, int(ev["epoch"]))

@@ -1,0 +1,53 @@
+"""The last-resort conflict monitor in flight: a predicted approach within d_s holds a vehicle.
+
+Plans are proven separated (the safety gate checks every upload against the commits it
+knows); this guards what the proof cannot see: a plan built on inputs that came too late, a
+vehicle far off its plan, a peer whose agent died mid-replan. On every peer State the agent
+extrapolates both vehicles (:mod:`agent.protocol.monitor`, whose docstring states what is
+assumed about message delay and braking): when they would come within d_s inside the reaction
+horizon and this UAV is the lower-priority one, or the peer already holds (a fixed obstacle),
+the vehicle brakes into PX4 HOLD at once, tells the swarm (State ``holding``), logs a
+``conflict_hold`` event and plans again from the hover. The horizon is counted on the
+mission clock: the States' period, their delay and the hold command's latency are wall
+times, ``speedup`` times longer there in ``sim``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from agent.protocol.monitor import Conflict, Reach, must_hold, reaction_horizon_s
+from agent.swarm.messages import State, Status
+
+__all__ = ["AIRBORNE", "DELAY_S", "Guard"]
+
+DELAY_S = 0.1
+"""Assumed worst delay of a State on the swarm link [s, wall] (loopback and LAN: well under)."""
+AIRBORNE = frozenset({Status.FLYING, Status.HOLDING, Status.ARRIVED})
+"""Peers the monitor judges: in the air at cruise altitude (a holding or arrived one stands)."""
+
+
+@dataclass(frozen=True)
+class Guard:
+    """The monitor's parameters for one mission; :meth:`check` is pure."""
+
+    safe_distance_m: float
+    state_rate_hz: float
+    speed_m_s: float
+    speedup: float = 1.0
+    accel_m_s2: float = 3.0
+
+    @property
+    def horizon_s(self) -> float:
+        """How far ahead it looks [s, mission clock]."""
+        k = self.speedup
+        return reaction_horizon_s(self.state_rate_hz / k, DELAY_S * k, self.speed_m_s,
+                                  self.accel_m_s2, latency_s=0.3 * k)
+
+    def check(self, me: Reach, peer: State) -> Conflict | None:
+        """The conflict for which this (flying) vehicle must hold now because of ``peer``."""
+        if peer.status not in AIRBORNE or not peer.vehicle_link_up:
+            return None
+        other = Reach(peer.uav, peer.position_enu, peer.velocity_enu,
+                      holding=peer.status is not Status.FLYING)
+        return must_hold(me, [other], self.safe_distance_m, self.horizon_s)
