@@ -22,6 +22,7 @@ from collections.abc import Callable
 import numpy as np
 
 from agent.autopilot.vehicle import Vehicle
+from agent.errors import VehicleError
 from agent.mission.config import Mission
 from agent.protocol.round import RoundDecision, reach_after
 from agent.runtime.clock import PlanClocks
@@ -30,6 +31,7 @@ from agent.runtime.hold import DepartureHold
 from agent.runtime.link import SwarmLink
 from agent.runtime.memory import release_free_memory
 from agent.runtime.ownship import ALT_TOLERANCE_M, Ownship
+from agent.runtime.pacer import Pacer
 from agent.runtime.planning import ARRIVED_M, OwnPlanner, ReplanSignal
 from agent.swarm.messages import Status
 
@@ -65,6 +67,8 @@ class FlightWatch:
         self._decision = decision
         self._set_status = set_status
         self._last_deviation_s = -math.inf
+        self.pacer = Pacer.of(mission.scene.flight, mission.agent.vehicle_max_speed_m_s)
+        self._pacing: asyncio.Task[None] | None = None
 
     async def run(self, vehicle: Vehicle) -> None:
         """Watch progress: target reached, deviation from the plan, vehicle link."""
@@ -97,26 +101,48 @@ class FlightWatch:
                 self.planner.arrived = True
                 self._set_status(Status.ARRIVED)
                 self.events.emit("target_reached", uav=self.me, epoch=decision.epoch)
-            if airborne and link_up and vs.relative_altitude_m >= cruise_m:
-                self.check_deviation(pos)  # not on a stale position while the link is down
+            # not on a stale position while the link is down
+            if (airborne and link_up and vs.relative_altitude_m >= cruise_m
+                    and not self.check_deviation(pos)):
+                self._pace(vehicle, pos, vs.mission_current)
 
-    def check_deviation(self, pos: tuple[float, float, float]) -> None:
-        """Replan when the vehicle is further from where its plan is than the margin."""
+    def _pace(self, vehicle: Vehicle, pos: tuple[float, float, float], passed: int) -> None:
+        """Keep the plan's clock with a speed command (:mod:`agent.runtime.pacer`)."""
+        own = self.planner.own
+        if (own is None or self.planner.arrived or self.hold.departing()
+                or (self._pacing is not None and not self._pacing.done())
+                or not self.ownship.telemetry_trusted()):
+            return
+        speed = self.pacer.command(own, (pos[0], pos[1]), self.clocks.plan_now(), passed)
+        if speed is None:
+            return
+
+        async def command() -> None:
+            try:
+                await vehicle.set_speed(speed, timeout_s=2.0)
+            except VehicleError as e:
+                log.warning("%s: speed command %.1f m/s failed: %s", self.me, speed, e)
+
+        self._pacing = asyncio.get_running_loop().create_task(command(), name="pace")
+
+    def check_deviation(self, pos: tuple[float, float, float]) -> bool:
+        """Replan when the vehicle is further from where its plan is than the margin; True
+        when it does."""
         own = self.planner.own
         if self.planner.arrived or own is None or not self.ownship.telemetry_trusted() \
                 or self.hold.departing():
-            return  # (a departure hold keeps the vehicle at its start on purpose)
+            return False  # (a departure hold keeps the vehicle at its start on purpose)
         now = self.clocks.proto_now()
         if now - self._last_deviation_s < _DEVIATION_COOLDOWN_S:
-            return
+            return False
         # Judge the sample against where the plan was when it was taken: a link that went
         # silent (not yet noticed) freezes the position, which is not a deviation.
         age_s = self.ownship.position_age_s() if self.ownship.vehicle is not None else 0.0
         if age_s > _POSITION_STALE_S:
-            return
+            return False
         t = self.clocks.plan_now() - age_s * self.clocks.speedup
         if t < own.depart_s:
-            return
+            return False
         expected = own.position_at(t)
         error_m = float(np.hypot(pos[0] - expected[0], pos[1] - expected[1]))
         if error_m > self.mission.agent.deviation_margin_m:
@@ -124,3 +150,5 @@ class FlightWatch:
             log.info("%s: %.1f m off plan: replanning", self.me, error_m)
             self.events.emit("deviation", uav=self.me, error_m=round(error_m, 2))
             self.replan.force("deviation")
+            return True
+        return False
