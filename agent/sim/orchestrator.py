@@ -222,7 +222,8 @@ class _Run:
                 if u.anchor is None or math.dist(enu, u.anchor) > SETTLED_MOVE_M:
                     u.anchor, u.moved_t_s = enu, row.t_s
                 u.last_t_s = row.t_s
-            self.board.vehicle_lost_s = max(self.board.vehicle_lost_s, u.track_tail.lost_s)
+            if self.opts.px4 is None:  # PX4 keeps its own clock (its rate: the report's px4)
+                self.board.vehicle_lost_s = max(self.board.vehicle_lost_s, u.track_tail.lost_s)
             self._check_exits(u)
 
     def close_tails(self) -> None:
@@ -491,6 +492,7 @@ class _Run:
             ended=ended,
             wall_s=wall_s,
             unexpected_exits=self.unexpected,
+            vehicle_clocks=self.opts.px4 is None,
         )
         if self.opts.px4 is not None:
             report["px4"] = px4_clocks(self.work_dir, {u.uav: u.px4_instance for u in

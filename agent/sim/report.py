@@ -361,6 +361,7 @@ def build_report(
     ended: str,
     wall_s: float,
     unexpected_exits: Sequence[str] = (),
+    vehicle_clocks: bool = True,
 ) -> dict[str, Any]:
     """The ``--report`` JSON (CONTRACTS.md fields plus a ``summary``) and its verdict.
 
@@ -393,7 +394,9 @@ def build_report(
     problems.extend(f"epoch {e}: agents disagree on the allocation digest" for e in sorted(split))
     problems.extend(unexpected_exits)
 
-    timing = timing_kept(ordered, tracks, (f.uav for f in faults if f.kind == "freeze"))
+    # (real PX4 keeps its own clock and reports gaps of its own: its rate is in ``px4``)
+    timing = timing_kept(ordered, tracks if vehicle_clocks else {},
+                         (f.uav for f in faults if f.kind == "freeze"))
     if not timing["kept_up"]:
         problems.append(
             f"the machine did not keep up with x{speedup:g} (agent loop up to "
