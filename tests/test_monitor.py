@@ -110,3 +110,16 @@ def test_a_holding_or_arrived_peer_is_an_obstacle_for_a_higher_uav_too() -> None
     # passing it 25 m abeam is no conflict
     assert guard.check(me, _state("uav9", (30.0, 25.0, 30.0), (0.0, 0.0, 0.0),
                                   Status.HOLDING)) is None
+
+
+def test_a_follower_closing_slowly_on_a_turning_leader_need_not_hold() -> None:
+    # Flown straight on to the horizon the follower would come 18.5 m from the leader; braking
+    # after the next State it stays clear: no hold (real PX4, paper-4uav: held at a predicted
+    # 19 m, flown 31 m). Head-on, braking cannot help: that one holds.
+    guard = Guard(safe_distance_m=20.0, state_rate_hz=5.0, speed_m_s=10.0)
+    me = Reach("uav2", (0.0, 0.0, 30.0), (10.0, 0.0, 0.0))
+    leader = _state("uav1", (30.0, 0.0, 30.0), (6.0, 3.0, 0.0))
+    assert must_hold(me, [Reach("uav1", (30.0, 0.0, 30.0), (6.0, 3.0, 0.0))], 20.0,
+                     guard.horizon_s) is not None
+    assert guard.check(me, leader) is None
+    assert guard.check(me, _state("uav1", (70.0, 0.0, 30.0), (-10.0, 0.0, 0.0))) is not None

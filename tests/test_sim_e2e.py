@@ -20,6 +20,10 @@ from tests.flights import RERUN_UNLESS_UNSAFE, Flight, FlightResult
 
 ROOT = Path(__file__).resolve().parent.parent
 MISSION = ROOT / "mission_configs" / "paper-4uav.yaml"
+TIMING = ROOT / "tests" / "data" / "timing-4uav.yaml"
+"""paper-4uav planned at 8 m/s: headroom below SIH's 9.6 m/s for a late vehicle to catch up."""
+MAX_DEVIATION_REPLANS = 2
+"""Per UAV, in a flight whose vehicles fly 15 % slower or 10 % faster than told (issue 16)."""
 
 pytestmark = [
     pytest.mark.slow,
@@ -41,6 +45,9 @@ FLIGHTS = {
     "test_join_mid_flight": Flight(MISSION, ("--join", "uav5@6")),
     "test_freeze_and_thaw_rejoins_cleanly": Flight(
         MISSION, ("--freeze", "uav1@5", "--thaw", "uav1@9")
+    ),
+    "test_a_slow_and_a_fast_vehicle_keep_their_plans_clock": Flight(
+        TIMING, ("--slow", "uav2=0.85@0", "--slow", "uav3=1.1@0"), duration_s=150.0
     ),
 }
 
@@ -135,3 +142,17 @@ def test_freeze_and_thaw_rejoins_cleanly(flight: FlightResult) -> None:
         # stay partial (some peers never see the thawed agent's token again, while it still
         # sees them), so it announces epochs they never hear. Flight safety held above.
         pytest.xfail(f"thawed agent not rejoined by every peer: final epochs {finals}")
+
+
+@pytest.mark.extended  # a whole flight; CI runs it
+def test_a_slow_and_a_fast_vehicle_keep_their_plans_clock(flight: FlightResult) -> None:
+    """uav2's vehicle flies 15 % slower than it is told, uav3's 10 % faster, from the go on.
+    The speed commands keep both on their plans' clocks (the plans themselves are timed as PX4
+    flies): every UAV arrives, d_s holds on ground truth, at most two deviation replans each."""
+    code, rep, out = flight.code, flight.report, flight.output
+    assert code == 0, out
+    assert_safe_and_arrived(rep, out)
+    assert sorted((f["kind"], f["uav"]) for f in rep["faults"]) == [("slow", "uav2"),
+                                                                     ("slow", "uav3")]
+    for uav, entry in rep["uavs"].items():
+        assert entry["plans_by_cause"].get("deviation", 0) <= MAX_DEVIATION_REPLANS, (uav, out)

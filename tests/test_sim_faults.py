@@ -52,9 +52,17 @@ def test_bad_specs_name_the_option_and_the_form(spec: str) -> None:
     at_s=st.floats(min_value=0.0, max_value=1e5, allow_nan=False),
 )
 def test_any_id_and_time_round_trip(kind: FaultKind, uav: str, at_s: float) -> None:
-    f = parse_fault(kind, f"{uav}@{at_s:.6f}")
+    spec = f"{uav}=0.85@{at_s:.6f}" if kind == "slow" else f"{uav}@{at_s:.6f}"
+    f = parse_fault(kind, spec)
     assert (f.kind, f.uav) == (kind, uav)
     assert math.isclose(f.at_s, at_s, abs_tol=1e-6)
+    assert f.factor == (0.85 if kind == "slow" else 1.0)
+
+
+@pytest.mark.parametrize("spec", ["uav2@3", "uav2=2.0@3", "uav2=0.85", "=0.9@1", "uav2=x@1"])
+def test_a_slow_fault_needs_an_id_a_factor_in_range_and_a_time(spec: str) -> None:
+    with pytest.raises(FaultError, match=r"--slow .*ID=F@T"):
+        parse_fault("slow", spec)
 
 
 def test_schedule_is_sorted_by_time() -> None:

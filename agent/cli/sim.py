@@ -51,14 +51,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         ("timeout-upload", "the vehicle leaves its next mission upload unanswered"),
         ("hostile", "a rogue Zenoh session publishes stale, forged and malformed messages "
                     "on that UAV's keys"),
+        ("slow", "a timing fault: from then on the vehicle flies F times its commanded speed "
+                 "(F in 0.5..1.5, e.g. uav2=0.85@0)"),
     ):
         parser.add_argument(
             f"--{kind}",
             action="append",
             default=[],
-            metavar="ID@T",
+            metavar="ID=F@T" if kind == "slow" else "ID@T",
             help=f"{what}; T wall-clock seconds after the go; repeatable",
         )
+    parser.add_argument(
+        "--wind", metavar="SPEED_M_S@HEADING_DEG", default=None,
+        help="a timing fault: a steady wind on every simulated vehicle, blowing towards "
+             "HEADING_DEG (clockwise from north), e.g. 4@90 (4 m/s towards the east)")
     parser.add_argument("--report", type=Path, metavar="F.json", help="write the run's report")
     parser.add_argument(
         "--track",
@@ -148,6 +154,18 @@ def run(args: argparse.Namespace) -> int:
         problem = _px4_problem(args.px4, faults, len(mission.fleet))
         if problem:
             return _bad(problem)
+    wind = None
+    if args.wind is not None:
+        try:
+            speed_s, heading_s = args.wind.split("@")
+            wind = (float(speed_s), float(heading_s))
+        except ValueError:
+            wind = None
+        if wind is None or not (0.0 <= wind[0] <= 15.0 and math.isfinite(wind[1])):
+            return _bad(f"--wind {args.wind!r}: expected SPEED_M_S@HEADING_DEG with a speed "
+                        "of 0..15 m/s, e.g. --wind 4@90")
+        if args.px4 is not None:
+            return _bad("--px4: --wind needs the project's vehicle simulator")
     if args.watch is not None and not 1 <= args.watch <= 65535:
         return _bad(f"--watch {args.watch}: a TCP port, 1..65535")
     try:
@@ -169,6 +187,7 @@ def run(args: argparse.Namespace) -> int:
         clock_skew_s=skews,
         watch_port=args.watch,
         px4=args.px4.resolve() if args.px4 is not None else None,
+        wind=wind,
     )
     try:
         outcome = run_sim(opts, mission)

@@ -32,7 +32,15 @@ from dataclasses import dataclass
 from agent.swarm.keys import id_order_key
 from agent.swarm.messages import Vec3
 
-__all__ = ["Conflict", "Reach", "closest_approach", "conflicts", "must_hold", "reaction_horizon_s"]
+__all__ = [
+    "Conflict",
+    "Reach",
+    "approach_if_braking",
+    "closest_approach",
+    "conflicts",
+    "must_hold",
+    "reaction_horizon_s",
+]
 
 
 @dataclass(frozen=True)
@@ -82,6 +90,35 @@ def closest_approach(a: Reach, b: Reach, horizon_s: float) -> tuple[float, float
                                    horizon_s)
     d = math.sqrt(sum((r[k] + w[k] * t) ** 2 for k in range(3)))
     return d, t
+
+
+def approach_if_braking(me: Reach, peer: Reach, react_s: float, accel_m_s2: float,
+                        horizon_s: float, step_s: float = 0.1) -> tuple[float, float]:
+    """The smallest distance [m] between ``me`` flying on for ``react_s`` and then braking to
+    a stop at ``accel_m_s2``, and ``peer`` flying straight on (or standing, if it holds),
+    within ``horizon_s`` from now, and when [s from now].
+
+    What a hold decided *now* can still avoid: a follower closing slowly on a leader brakes
+    long before the gap closes, so it need not hold; flown straight on at full speed to the
+    horizon (``closest_approach``) it would, which held followers behind a leader that only
+    turned (real PX4, paper-4uav: predicted 19 m at the horizon, flown 31 m).
+    """
+    pa, pb = me.now(), peer.now()
+    va = (0.0, 0.0, 0.0) if me.holding else me.velocity_enu
+    vb = (0.0, 0.0, 0.0) if peer.holding else peer.velocity_enu
+    speed = math.sqrt(va[0] ** 2 + va[1] ** 2 + va[2] ** 2)
+    stop_s = speed / accel_m_s2 if accel_m_s2 > 0.0 else math.inf
+    unit = tuple(v / speed for v in va) if speed > 1e-9 else (0.0, 0.0, 0.0)
+    best, when = math.inf, 0.0
+    n = max(1, math.ceil(horizon_s / step_s))
+    for i in range(n + 1):
+        t = horizon_s * i / n
+        tau = min(max(t - react_s, 0.0), stop_s)  # braking time so far
+        flown = speed * min(t, react_s) + speed * tau - 0.5 * accel_m_s2 * tau * tau
+        d = math.sqrt(sum((pa[k] + unit[k] * flown - pb[k] - vb[k] * t) ** 2 for k in range(3)))
+        if d < best:
+            best, when = d, t
+    return best, when
 
 
 def must_hold(me: Reach, peers: Iterable[Reach], safe_distance_m: float,

@@ -16,7 +16,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from agent.protocol.monitor import Conflict, Reach, must_hold, reaction_horizon_s
+from agent.protocol.monitor import (
+    Conflict,
+    Reach,
+    approach_if_braking,
+    must_hold,
+    reaction_horizon_s,
+)
 from agent.swarm.messages import State, Status
 
 __all__ = ["AIRBORNE", "DELAY_S", "Guard"]
@@ -44,10 +50,26 @@ class Guard:
         return reaction_horizon_s(self.state_rate_hz / k, DELAY_S * k, self.speed_m_s,
                                   self.accel_m_s2, latency_s=0.3 * k)
 
+    @property
+    def react_s(self) -> float:
+        """How long the vehicle flies on before a hold decided at the next State would start
+        braking [s, mission clock]: a State period, its delay, the command's latency."""
+        k = self.speedup
+        return k * (1.0 / self.state_rate_hz + DELAY_S + 0.3)
+
     def check(self, me: Reach, peer: State) -> Conflict | None:
-        """The conflict for which this (flying) vehicle must hold now because of ``peer``."""
+        """The conflict for which this (flying) vehicle must hold now because of ``peer``.
+
+        A pair predicted within d_s inside the horizon (``must_hold``: the lower-priority of
+        the two, or anyone against a holding peer) holds only if it would still come within
+        d_s when this vehicle waited for the next State before braking: what only a hold now
+        avoids (``approach_if_braking``)."""
         if peer.status not in AIRBORNE or not peer.vehicle_link_up:
             return None
         other = Reach(peer.uav, peer.position_enu, peer.velocity_enu,
                       holding=peer.status is not Status.FLYING)
-        return must_hold(me, [other], self.safe_distance_m, self.horizon_s)
+        conflict = must_hold(me, [other], self.safe_distance_m, self.horizon_s)
+        if conflict is None:
+            return None
+        d, t = approach_if_braking(me, other, self.react_s, self.accel_m_s2, self.horizon_s)
+        return Conflict(peer.uav, d, t) if d < self.safe_distance_m else None

@@ -36,22 +36,26 @@ __all__ = [
 
 FaultKind = Literal[
     "kill-agent", "kill-uav", "freeze", "thaw", "join",
-    "link-down", "link-up", "reject-upload", "timeout-upload", "hostile",
+    "link-down", "link-up", "reject-upload", "timeout-upload", "hostile", "slow",
 ]  # fmt: skip
 FAULT_KINDS: tuple[FaultKind, ...] = (
     "kill-agent", "kill-uav", "freeze", "thaw", "join",
-    "link-down", "link-up", "reject-upload", "timeout-upload", "hostile",
+    "link-down", "link-up", "reject-upload", "timeout-upload", "hostile", "slow",
 )  # fmt: skip
 MEMBERSHIP_KINDS: frozenset[FaultKind] = frozenset(
     {"kill-agent", "kill-uav", "freeze", "thaw", "join"}
 )
 """Faults that change the swarm's membership (and so are answered by a replan)."""
 VEHICLE_KINDS: frozenset[FaultKind] = frozenset(
-    {"link-down", "link-up", "reject-upload", "timeout-upload"}
+    {"link-down", "link-up", "reject-upload", "timeout-upload", "slow"}
 )
 """Faults of the vehicle simulator, sent to its control port; its agent keeps running."""
 
 _SPEC = re.compile(r"^(?P<uav>[A-Za-z0-9_-]{1,64})@(?P<t>[0-9]+(?:\.[0-9]*)?|\.[0-9]+)$")
+_SLOW = re.compile(r"^(?P<uav>[A-Za-z0-9_-]{1,64})=(?P<f>[0-9]+(?:\.[0-9]*)?|\.[0-9]+)"
+                   r"@(?P<t>[0-9]+(?:\.[0-9]*)?|\.[0-9]+)$")
+SLOW_RANGE = (0.5, 1.5)
+"""The speed factors ``--slow`` takes (the vehicle simulator's ``speed-factor`` range)."""
 
 
 @dataclass(frozen=True)
@@ -65,6 +69,8 @@ class Fault:
     """When, in wall-clock seconds after the swarm's go [s]."""
     start: Point2 | None = None
     """``join`` only: where the new UAV stands (east, north) [m]."""
+    factor: float = 1.0
+    """``slow`` only: the vehicle flies this many times its commanded speed from then on."""
 
 
 def parse_fault(kind: FaultKind, spec: str) -> Fault:
@@ -75,6 +81,15 @@ def parse_fault(kind: FaultKind, spec: str) -> Fault:
     """
     if kind not in FAULT_KINDS:
         raise FaultError(f"unknown fault kind {kind!r}; use one of {', '.join(FAULT_KINDS)}")
+    if kind == "slow":
+        s = _SLOW.match(spec.strip())
+        lo, hi = SLOW_RANGE
+        if s is None or not lo <= float(s.group("f")) <= hi:
+            raise FaultError(
+                f"--slow {spec!r}: expected ID=F@T, a UAV id, a speed factor F in [{lo:g}, "
+                f"{hi:g}] and the wall-clock seconds after the go, e.g. --slow uav2=0.85@0")
+        return Fault(kind=kind, uav=s.group("uav"), at_s=float(s.group("t")),
+                     factor=float(s.group("f")))
     m = _SPEC.match(spec.strip())
     if m is None:
         raise FaultError(

@@ -31,6 +31,9 @@ class SimOptions:
     start_timeout_s: float = 60.0
     """Wall-clock limit for every agent to see every other [s]."""
     python: str = sys.executable
+    wind: tuple[float, float] | None = None
+    """``--wind``: a steady wind on every simulated vehicle, (speed [m/s], the heading it blows
+    towards [deg, clockwise from north])."""
     px4: Path | None = None
     """A PX4 ``px4_sitl_default`` build folder: fly real PX4 SIH instances instead of the
     project's vehicle simulator (:mod:`agent.sim.px4`)."""

@@ -170,6 +170,9 @@ class _Run:
             "--track", str(u.track_path),
             "--control-port", str(u.control_port),
         ]  # fmt: skip
+        if self.opts.wind is not None:  # the simulator takes where the wind comes from
+            speed, towards_deg = self.opts.wind
+            argv += ["--wind", f"{speed:g}@{(towards_deg + 180.0) % 360.0:g}"]
         u.vehicle = sup.start(f"vehicle {u.uav}", argv, f"vehicle-{u.uav}.log")
 
     def _launch_agent(self, sup: Supervisor, u: SimUav, peers: Sequence[SimUav]) -> None:
@@ -357,6 +360,8 @@ class _Run:
             u = self._new_uav(f.uav, f.start, joined=True)
             self._launch_vehicle(sup, u)
             self._launch_agent(sup, u, [p for p in self.uavs.values() if p.agent_live()])
+        elif f.kind == "slow":
+            self._control(self.uavs[f.uav], f"speed-factor {f.factor:g}")
         elif f.kind in VEHICLE_KINDS:
             self._control(self.uavs[f.uav], _VEHICLE_COMMANDS[f.kind])
         elif f.kind == "hostile":
