@@ -30,6 +30,11 @@ __all__ = ["clear_delays", "first_clear_delay", "near_in_space", "sample_positio
            "split_at_rest"]
 
 
+LEG_PAD_S = 3.0
+"""A timed peer flies each leg of its polyline within this of the waypoint times [s]: PX4
+switches to the next item at the acceptance radius and cuts the corner around then."""
+
+
 def sample_positions(traj: Trajectory, grid_s: FloatArray) -> FloatArray:
     """``(G, 3)`` positions of ``traj`` at the grid's times (holding at both ends)."""
     points, times = traj.timed()
@@ -83,10 +88,10 @@ def clear_delays(traj: Trajectory, others: Sequence[Trajectory], clearance_m: fl
     # Only where a peer is near the own path at all can a delay matter: a sparse set of
     # (instant, peer) pairs, each then tried against every delay.
     gi, mi = np.nonzero(alive & _near_path(traj, peers, need, grid, step_s))
-    path, _ = traj.timed()
+    path = traj.waypoints  # widened by how far the own track strays from it
     at = theirs[gi, mi]  # (s, 3), then only the samples themselves near the own path
     close = point_segment_distance(at[:, None, :], path[None, :-1], path[None, 1:]).min(axis=1)
-    keep = close < need[mi] + step_s * traj.speed_m_s
+    keep = close < need[mi] + step_s * traj.speed_m_s + traj.slack_m
     gi, mi, at = gi[keep], mi[keep], at[keep]
     if len(gi) == 0:
         return delays, np.ones(len(delays), dtype=bool)
@@ -109,14 +114,17 @@ def near_in_space(traj: Trajectory, others: Sequence[Trajectory],
     peers = [o for o in others if o.uav_id != traj.uav_id]
     if not peers:
         return []
-    own = _segments(traj.timed()[0])
-    segs = [_segments(o.timed()[0]) for o in peers]
+    # on the waypoint polylines, widened by how far each timed track strays from its own:
+    # a few segments each instead of the tracks' tens (a superset of the track-based answer)
+    own = _segments(traj.waypoints)
+    segs = [_segments(o.waypoints) for o in peers]
     theirs = np.concatenate(segs)  # (S, 2, 2): every peer's segments, one after the other
     d = segment_segment_distance(own[:, None, 0], own[:, None, 1], theirs[None, :, 0],
                                  theirs[None, :, 1]).min(axis=0)  # (S,)
     first = np.cumsum([0] + [len(g) for g in segs[:-1]])
     closest = np.minimum.reduceat(d, first)
-    return [o for o, c in zip(peers, closest, strict=True) if c < clearance_m]
+    return [o for o, c in zip(peers, closest, strict=True)
+            if c < clearance_m + traj.slack_m + o.slack_m]
 
 
 def _near_path(traj: Trajectory, peers: Sequence[Trajectory], need: FloatArray,
@@ -124,8 +132,11 @@ def _near_path(traj: Trajectory, peers: Sequence[Trajectory], need: FloatArray,
     """``(G, m)``: at which grid instants each peer is on a stretch of its path that comes
     within its ``need`` of the own path (a step either side, for the sampling), holds at the
     ends included."""
-    own = _segments(traj.timed()[0])
-    timed = [o.timed() for o in peers]
+    # On the waypoint polylines (a few legs each, not the tracks' tens of segments), widened by
+    # how far each track strays from its own, and each leg's span padded by LEG_PAD_S: PX4
+    # switches legs at the acceptance radius and cuts the corner around that time.
+    own = _segments(traj.waypoints)
+    timed = [(o.waypoints, o.times()) for o in peers]
     segs = [_segments(points) for points, _ in timed]
     every = np.concatenate(segs)
     d = segment_segment_distance(own[:, None, 0], own[:, None, 1], every[None, :, 0],
@@ -133,14 +144,15 @@ def _near_path(traj: Trajectory, peers: Sequence[Trajectory], need: FloatArray,
     first = np.cumsum([0] + [len(g) for g in segs[:-1]])
     mask = np.zeros((len(grid), len(peers)), dtype=bool)
     for j, ((_, times), k0) in enumerate(zip(timed, first, strict=True)):
-        near = d[k0:k0 + len(segs[j])] < need[j]
+        near = d[k0:k0 + len(segs[j])] < need[j] + traj.slack_m + peers[j].slack_m
         if not near.any():
             continue
-        spans = [(times[i], times[i + 1]) for i in np.nonzero(near)[0]]
+        pad = LEG_PAD_S if peers[j].timing is not None else 0.0
+        spans = [(times[i] - pad, times[i + 1] + pad) for i in np.nonzero(near)[0]]
         if near[0]:
-            spans.append((-np.inf, times[0]))
-        if near[-1]:
-            spans.append((times[-1], np.inf))
+            spans.append((-np.inf, times[0] + pad))
+        if near[-1]:  # it comes to rest after the last waypoint's switch
+            spans.append((times[-1] - pad, np.inf))
         for lo, hi in spans:
             mask[:, j] |= (grid >= lo - step_s) & (grid <= hi + step_s)
     return mask

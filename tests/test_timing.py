@@ -56,9 +56,12 @@ def test_px4_is_never_ahead_of_the_constant_speed_clock(offsets: list[tuple[floa
     assert np.allclose(timed.position_at(timed.arrive_s + 5.0), wp[-1], atol=0.01)
     pts, ts = timed.timed()
     assert np.all(np.diff(ts) > 0.0)
-    # no faster than the steady speed anywhere on the track
-    speeds = np.hypot(*np.diff(pts[:, :2], axis=0).T) / np.diff(ts)
-    assert speeds.max() <= SCENE.speed_m_s * 1.02
+    # no faster than the steady speed anywhere on the track (over steps the 1 cm / 1 ms
+    # rounding of the wire cannot distort)
+    dt = np.diff(ts)
+    long = dt >= 0.05
+    speeds = np.hypot(*np.diff(pts[:, :2], axis=0).T)[long] / dt[long]
+    assert speeds.size == 0 or speeds.max() <= SCENE.speed_m_s * 1.02
 
 
 @settings(max_examples=40, deadline=None)
