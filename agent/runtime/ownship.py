@@ -95,10 +95,12 @@ class Ownship:
             return 0.0
         climbed = vs.relative_altitude_m if vs.in_air and math.isfinite(vs.relative_altitude_m) \
             else 0.0
-        if self.mission.scene.flight is not None:  # PX4's spool-up and climb, as it flies them
-            up = predict_takeoff(max(0.0, cruise - climbed), self.mission.scene.flight,
-                                 armed_before_s=1e3 if vs.in_air else 0.0).reached_s
+        model = self.mission.scene.flight
+        if model is not None and not vs.in_air:  # PX4's spool-up and take-off, as it flies them
+            up = predict_takeoff(cruise, model).reached_s
             return up if math.isfinite(up) else 0.0
+        if model is not None:  # the rest of the climb, at MPC_Z_V_AUTO_UP
+            return max(0.0, cruise - climbed) / model.climb_m_s
         return max(0.0, cruise - climbed) / _CLIMB_M_S + (0.0 if vs.in_air else _SPOOL_UP_S)
 
     def spin_up_s(self) -> float:
