@@ -101,15 +101,20 @@ def test_the_guard_looks_further_ahead_when_the_clock_runs_faster() -> None:
     assert Guard(20.0, 5.0, 10.0, speedup=8.0).check(me, ahead) is not None
 
 
-def test_a_holding_or_arrived_peer_is_an_obstacle_for_a_higher_uav_too() -> None:
+def test_a_holding_or_arrived_peer_holds_a_lower_uav_and_never_a_higher_one() -> None:
     guard = Guard(safe_distance_m=20.0, state_rate_hz=5.0, speed_m_s=10.0)
-    me = Reach("uav1", (0.0, 0.0, 30.0), (10.0, 0.0, 0.0))
+    me = Reach("uav9", (0.0, 0.0, 30.0), (10.0, 0.0, 0.0))
     for status in (Status.HOLDING, Status.ARRIVED):
-        hit = guard.check(me, _state("uav9", (30.0, 5.0, 30.0), (0.0, 0.0, 0.0), status))
-        assert hit is not None and hit.uav == "uav9"
+        hit = guard.check(me, _state("uav1", (30.0, 5.0, 30.0), (0.0, 0.0, 0.0), status))
+        assert hit is not None and hit.uav == "uav1"
     # passing it 25 m abeam is no conflict
-    assert guard.check(me, _state("uav9", (30.0, 25.0, 30.0), (0.0, 0.0, 0.0),
+    assert guard.check(me, _state("uav1", (30.0, 25.0, 30.0), (0.0, 0.0, 0.0),
                                   Status.HOLDING)) is None
+    # the higher-priority UAV flies on: its planner keeps clear of a lower one hovering off
+    # its plan; holding it too made both hold and replan across each other
+    higher = Reach("uav1", (0.0, 0.0, 30.0), (10.0, 0.0, 0.0))
+    assert guard.check(higher, _state("uav9", (30.0, 5.0, 30.0), (0.0, 0.0, 0.0),
+                                      Status.HOLDING)) is None
 
 
 def test_a_follower_closing_slowly_on_a_turning_leader_need_not_hold() -> None:

@@ -5,7 +5,7 @@ knows); this guards what the proof cannot see: a plan built on inputs that came 
 vehicle far off its plan, a peer whose agent died mid-replan. On every peer State the agent
 extrapolates both vehicles (:mod:`agent.protocol.monitor`, whose docstring states what is
 assumed about message delay and braking): when they would come within d_s inside the reaction
-horizon and this UAV is the lower-priority one, or the peer already holds (a fixed obstacle),
+horizon and this UAV is the lower-priority one (a peer that holds is a fixed obstacle to it),
 the vehicle brakes into PX4 HOLD at once, tells the swarm (State ``holding``), logs a
 ``conflict_hold`` event and plans again from the hover. The horizon is counted on the
 mission clock: the States' period, their delay and the hold command's latency are wall
@@ -23,6 +23,7 @@ from agent.protocol.monitor import (
     must_hold,
     reaction_horizon_s,
 )
+from agent.swarm.keys import id_order_key
 from agent.swarm.messages import State, Status
 
 __all__ = ["AIRBORNE", "DELAY_S", "Guard"]
@@ -60,11 +61,17 @@ class Guard:
     def check(self, me: Reach, peer: State) -> Conflict | None:
         """The conflict for which this (flying) vehicle must hold now because of ``peer``.
 
-        A pair predicted within d_s inside the horizon (``must_hold``: the lower-priority of
-        the two, or anyone against a holding peer) holds only if it would still come within
-        d_s when this vehicle waited for the next State before braking: what only a hold now
-        avoids (``approach_if_braking``)."""
+        Only the lower-priority UAV of a pair holds (a holding or arrived peer stands still for
+        it), when the pair is predicted within d_s inside the horizon (``must_hold``) and would
+        still come within d_s if this vehicle waited for the next State before braking: what
+        only a hold now avoids (``approach_if_braking``)."""
         if peer.status not in AIRBORNE or not peer.vehicle_link_up:
+            return None
+        if id_order_key(me.uav) < id_order_key(peer.uav):
+            # the higher-priority UAV flies on: its planner keeps clear of a lower one that
+            # hovers off its plan (Traffic.hovering_off_plan). Holding it for a held lower one
+            # made both hold and replan in turn, each across the other's hover (11 m, d_s 20,
+            # a freeze/thaw flight on a loaded machine).
             return None
         other = Reach(peer.uav, peer.position_enu, peer.velocity_enu,
                       holding=peer.status is not Status.FLYING)
