@@ -56,7 +56,7 @@ test-latest:
 	$(LATEST)/bin/pip list --format=freeze --disable-pip-version-check > $(LATEST)/versions.txt
 	$(LATEST)/bin/ruff check agent planners sitl tests bench deploy
 	$(LATEST)/bin/mypy
-	$(LATEST)/bin/pytest -q -m "not flight"
+	$(LATEST)/bin/pytest -q -m "not slow and not extended"
 
 # Bump every locked version to the newest release inside pyproject's ranges (or one package:
 # make lock UPGRADE="--upgrade-package NAME").
