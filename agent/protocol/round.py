@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from agent.mission.config import Mission
-from agent.swarm.messages import EpochAnnounce, PlanCommit, timing_of
+from agent.swarm.messages import EpochAnnounce, PlanCommit, trajectory_of
 from planners.allocation import (
     AllocationParams,
     capacities,
@@ -229,13 +229,7 @@ def own_task(
 
 def commit_trajectory(commit: PlanCommit, shift_s: float = 0.0) -> Trajectory:
     """A peer's committed plan as a trajectory, its times moved by ``shift_s`` [s]."""
-    return Trajectory(
-        commit.uav,
-        np.asarray(commit.waypoints_enu, dtype=np.float64),
-        speed_m_s=commit.speed_m_s,
-        depart_s=commit.depart_s + shift_s,
-        timing=timing_of(commit),
-    )
+    return trajectory_of(commit, shift_s)
 
 
 def reach_after(traj: Trajectory, t0_s: float, point: Point2) -> float:

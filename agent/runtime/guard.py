@@ -30,6 +30,8 @@ __all__ = ["AIRBORNE", "DELAY_S", "Guard"]
 
 DELAY_S = 0.1
 """Assumed worst delay of a State on the swarm link [s, wall] (loopback and LAN: well under)."""
+LATENCY_S = 0.3
+"""From the hold command to PX4 braking [s, wall] (DO_SET_MODE answered within about 0.3 s)."""
 AIRBORNE = frozenset({Status.FLYING, Status.HOLDING, Status.ARRIVED})
 """Peers the monitor judges: in the air at cruise altitude (a holding or arrived one stands)."""
 
@@ -49,14 +51,14 @@ class Guard:
         """How far ahead it looks [s, mission clock]."""
         k = self.speedup
         return reaction_horizon_s(self.state_rate_hz / k, DELAY_S * k, self.speed_m_s,
-                                  self.accel_m_s2, latency_s=0.3 * k)
+                                  self.accel_m_s2, latency_s=LATENCY_S * k)
 
     @property
     def react_s(self) -> float:
         """How long the vehicle flies on before a hold decided at the next State would start
         braking [s, mission clock]: a State period, its delay, the command's latency."""
         k = self.speedup
-        return k * (1.0 / self.state_rate_hz + DELAY_S + 0.3)
+        return k * (1.0 / self.state_rate_hz + DELAY_S + LATENCY_S)
 
     def check(self, me: Reach, peer: State) -> Conflict | None:
         """The conflict for which this (flying) vehicle must hold now because of ``peer``.

@@ -22,18 +22,12 @@ _TICK_S = 0.1
 _WINDOW_S = 2.0
 
 
-@dataclass
+@dataclass(frozen=True)
 class LoopLag:
-    """The worst overshoot of a ``_TICK_S`` sleep, per window and overall [s, wall]."""
+    """The worst overshoot of a ``_TICK_S`` sleep per window [s, wall]."""
 
     report: Callable[[float], None]
     """Called with a window's worst overshoot when it passes :data:`REPORT_LAG_S`."""
-    worst_s: float = 0.0
-
-    def observe(self, overshoot_s: float, window_worst_s: float) -> float:
-        """Fold one tick in; returns the window's worst so far."""
-        self.worst_s = max(self.worst_s, overshoot_s)
-        return max(window_worst_s, overshoot_s)
 
     async def run(self) -> None:
         """Measure until cancelled."""
@@ -43,7 +37,7 @@ class LoopLag:
             t0 = time.monotonic()
             await asyncio.sleep(_TICK_S)
             now = time.monotonic()
-            window_worst = self.observe(max(0.0, now - t0 - _TICK_S), window_worst)
+            window_worst = max(window_worst, now - t0 - _TICK_S)
             if now >= window_end:
                 if window_worst > REPORT_LAG_S:
                     self.report(window_worst)

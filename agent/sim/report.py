@@ -40,6 +40,7 @@ __all__ = [
     "UavFate",
     "build_report",
     "digests_by_epoch",
+    "kept_up",
     "last_own_plan",
     "missions_uploaded",
     "parse_event",
@@ -329,6 +330,11 @@ TRACK_GAP_S = 0.25
 simulators write one every 0.1 s."""
 
 
+def kept_up(loop_lag_s: float, vehicle_lost_s: float) -> bool:
+    """Whether a run with this agent loop lag [s, wall] and lost vehicle time [s] kept up."""
+    return loop_lag_s <= AGENT_LAG_LIMIT_S and vehicle_lost_s <= VEHICLE_LOST_LIMIT_S
+
+
 def timing_kept(events: Sequence[Event], tracks: Mapping[str, UavTrack],
                 frozen: Iterable[str] = ()) -> dict[str, Any]:
     """Whether the machine kept up with the speedup: the agents' worst event-loop lag (their
@@ -345,7 +351,7 @@ def timing_kept(events: Sequence[Event], tracks: Mapping[str, UavTrack],
     worst = max(lost.values(), default=0.0)
     return {"agent_loop_lag_max_s": round(lag, 3), "vehicle_time_lost_s": round(worst, 3),
             "vehicle_time_lost_by_uav_s": {u: round(v, 3) for u, v in lost.items() if v > 0.0},
-            "kept_up": lag <= AGENT_LAG_LIMIT_S and worst <= VEHICLE_LOST_LIMIT_S}
+            "kept_up": kept_up(lag, worst)}
 
 
 def build_report(

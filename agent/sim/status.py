@@ -16,12 +16,7 @@ from typing import Any, BinaryIO, TextIO
 
 import numpy as np
 
-from agent.sim.report import (
-    AGENT_LAG_LIMIT_S,
-    TRACK_GAP_S,
-    VEHICLE_LOST_LIMIT_S,
-    parse_event,
-)
+from agent.sim.report import TRACK_GAP_S, kept_up, parse_event
 from agent.sim.track import TrackRow
 
 __all__ = [
@@ -172,8 +167,7 @@ class StatusBoard:
 
     def keeps_up(self) -> bool:
         """Whether the machine keeps up with the speedup (``agent.sim.report``'s limits)."""
-        return (self.loop_lag_s <= AGENT_LAG_LIMIT_S
-                and self.vehicle_lost_s <= VEHICLE_LOST_LIMIT_S)
+        return kept_up(self.loop_lag_s, self.vehicle_lost_s)
 
     def lag_text(self) -> str:
         """What the header says about the lag ("" while there is none)."""

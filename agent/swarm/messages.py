@@ -244,10 +244,11 @@ def timing_fields(timing: Timing | None) -> dict[str, Any]:
             "in_flight": timing.start_velocity is not None}
 
 
-def trajectory_of(commit: PlanCommit) -> Trajectory:
-    """The planners' Trajectory of a commit (times on the commit's epoch plan clock)."""
-    return Trajectory(commit.uav, np.array(commit.waypoints_enu), commit.speed_m_s,
-                      commit.depart_s, timing=timing_of(commit))
+def trajectory_of(commit: PlanCommit, shift_s: float = 0.0) -> Trajectory:
+    """The planners' Trajectory of a commit (times on the commit's epoch plan clock, moved by
+    ``shift_s`` [s])."""
+    return Trajectory(commit.uav, np.asarray(commit.waypoints_enu, dtype=np.float64),
+                      commit.speed_m_s, commit.depart_s + shift_s, timing=timing_of(commit))
 
 
 def waypoints_of(trajectory: Trajectory) -> tuple[Vec3, ...]:
