@@ -25,6 +25,7 @@ _DEFAULTS: dict[str, tuple[float, int]] = {
     "MPC_Z_VEL_MAX_DN": (1.5, PARAM_REAL32),
     "MPC_LAND_SPEED": (0.7, PARAM_REAL32),
     "NAV_ACC_RAD": (10.0, PARAM_REAL32),
+    "NAV_MC_ALT_RAD": (0.8, PARAM_REAL32),
     "COM_DISARM_LAND": (2.0, PARAM_REAL32),
     "COM_DISARM_PRFLT": (10.0, PARAM_REAL32),
     "SYS_AUTOSTART": (10040, PARAM_INT32),
@@ -86,6 +87,7 @@ class ParamStore:
             max_speed_m_s=self.value("MPC_XY_VEL_MAX"),
             climb_m_s=self.value("MPC_Z_VEL_MAX_UP"),
             descent_m_s=self.value("MPC_Z_VEL_MAX_DN"),
+            alt_accept_m=self.value("NAV_MC_ALT_RAD"),
         )
         return replace(
             config,

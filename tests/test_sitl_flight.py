@@ -354,3 +354,15 @@ def test_any_command_sequence_keeps_the_vehicle_consistent(
             if s.plan:
                 assert 0 <= s.current_seq < len(s.plan)
             assert 0.0 <= s.battery_pct <= 100.0
+
+
+def test_the_agents_altitude_acceptance_reaches_the_flight_model() -> None:
+    """The agent widens NAV_MC_ALT_RAD in flight (agent.runtime.watch); the sitl accepts a
+    waypoint by the parameter's value, as PX4 does, and keeps PX4's 0.8 m until told."""
+    from sitl.flight import FlightConfig
+    from sitl.params import ParamStore
+
+    params = ParamStore(sysid=1)
+    assert params.apply(FlightConfig()).model.alt_accept_m == pytest.approx(0.8)
+    assert params.set("NAV_MC_ALT_RAD", 3.0)
+    assert params.apply(FlightConfig()).model.alt_accept_m == pytest.approx(3.0)

@@ -9,6 +9,16 @@ Vehicle link loss: the vehicle flies on with its last mission; the agent says so
 (``vehicle_link_up`` false), plans and uploads nothing until the link is back (its position is
 stale and no upload could land), and the peers keep its last commit as its trajectory. Once the
 link returns it plans afresh from where the vehicle really is.
+
+Waypoint altitude acceptance: once airborne the agent widens PX4's NAV_MC_ALT_RAD from 0.8 m to
+:data:`CRUISE_ALT_ACCEPT_M`. PX4 keeps re-estimating its home altitude in flight (SIH: 2.2 m of
+wander in one flight, updates every few seconds) and moves every item's absolute altitude with it
+(``updateMissionAltAfterHomeChanged``), so a vehicle flying level lags its item by up to 1.7 m
+vertically while it crosses the 2 m horizontal radius in 0.4 s at 10 m/s. An item missed that
+way is not accepted: PX4 overshoots it, brakes, turns back to it (on real PX4: an in-flight
+upload's first item passed 0.3 m away but 1.07 m low cost 13 s standing and three deviation
+replans). The take-off is left at PX4's default, as recorded and predicted
+(``planners.flight_takeoff``); every cruise waypoint lies at one altitude.
 """
 
 from __future__ import annotations
@@ -44,6 +54,8 @@ _DEVIATION_COOLDOWN_S = 3.0
 """Shortest time between two deviation replans [s, protocol clock]."""
 _POSITION_STALE_S = 1.0
 """A position sample older than this says nothing about deviation [s, wall] (PX4 sends 50 Hz)."""
+CRUISE_ALT_ACCEPT_M = 3.0
+"""NAV_MC_ALT_RAD in flight: vertical acceptance of the cruise waypoints [m] (module docs)."""
 _TRIM_PERIOD_S = 30.0
 """How often the heaps' free pages go back to the OS in flight (:mod:`agent.runtime.memory`)."""
 
@@ -69,6 +81,7 @@ class FlightWatch:
         self._last_deviation_s = -math.inf
         self.pacer = Pacer.of(mission.scene.flight, mission.agent.vehicle_max_speed_m_s)
         self._pacing: asyncio.Task[None] | None = None
+        self._accepting: asyncio.Task[None] | None = None
 
     async def run(self, vehicle: Vehicle) -> None:
         """Watch progress: target reached, deviation from the plan, vehicle link."""
@@ -85,6 +98,8 @@ class FlightWatch:
             if not airborne and vs.in_air and vs.relative_altitude_m >= cruise_m:
                 airborne = True
                 self.events.emit("airborne")
+                self._accepting = asyncio.get_running_loop().create_task(
+                    self._widen_alt_accept(vehicle), name="alt-accept")
             if vs.link_ok != link_up:
                 link_up = vs.link_ok
                 self.events.emit("vehicle_link", up=link_up)
@@ -105,6 +120,14 @@ class FlightWatch:
             if (airborne and link_up and vs.relative_altitude_m >= cruise_m
                     and not self.check_deviation(pos)):
                 self._pace(vehicle, pos, vs.mission_current)
+
+    async def _widen_alt_accept(self, vehicle: Vehicle) -> None:
+        """NAV_MC_ALT_RAD = :data:`CRUISE_ALT_ACCEPT_M` once airborne (module docs)."""
+        try:
+            await vehicle.set_param("NAV_MC_ALT_RAD", CRUISE_ALT_ACCEPT_M)
+        except VehicleError as e:
+            log.warning("%s: NAV_MC_ALT_RAD not set (%s): PX4 may miss a waypoint flown "
+                        "level while its home altitude wanders", self.me, e)
 
     def _pace(self, vehicle: Vehicle, pos: tuple[float, float, float], passed: int) -> None:
         """Keep the plan's clock with a speed command (:mod:`agent.runtime.pacer`)."""
