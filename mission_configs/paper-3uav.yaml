@@ -17,7 +17,7 @@ mission: paper-3uav
 origin: {lat: 47.397742, lon: 8.545594, alt: 488.0}
 
 # Every trajectory is flown at this altitude above the origin [m] and ground speed [m/s].
-cruise: {altitude_m: 30.0, speed_m_s: 10.0}
+cruise: {altitude_m: 30.0, speed_m_s: 8.0}
 
 # d_s: no two UAVs may ever be closer than this [m] (3-D, at every instant of the plan).
 safe_distance_m: 20.0

@@ -9,7 +9,7 @@
 
 mission: swarm-50                                      # name and Zenoh namespace
 origin: {lat: 47.397742, lon: 8.545594, alt: 488.0}     # PX4 SITL home; WGS-84 deg, AMSL m
-cruise: {altitude_m: 30.0, speed_m_s: 10.0}             # [m] above origin, [m/s]
+cruise: {altitude_m: 30.0, speed_m_s: 8.0}             # [m] above origin, [m/s]
 safe_distance_m: 20.0                                   # d_s between any two UAVs [m]
 
 threats:                                                # keep-out circles

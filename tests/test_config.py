@@ -35,6 +35,7 @@ def test_shipped_mission_validates(path: Path, capsys: pytest.CaptureFixture[str
     assert out[0] == "ok"
     mission = load_mission(path)
     assert out[1].startswith(f"{mission.name}: {len(mission.fleet)} UAV")
+    assert len(out) == 2, out  # no headroom warning: every shipped mission can be paced
     assert len(mission.target_slots) >= len(mission.fleet)
 
 
@@ -44,7 +45,7 @@ def test_paper_scene_converts_to_the_domain() -> None:
     assert (m.origin.lat, m.origin.lon, m.origin.alt) == (47.397742, 8.545594, 488.0)
     assert [c.name for c in m.scene.channels] == ["top", "bottom"]
     assert m.scene.channel("top").gate == ((700.0, 200.0), (700.0, 500.0))
-    assert m.scene.safe_distance_m == 20.0 and m.scene.speed_m_s == 10.0
+    assert m.scene.safe_distance_m == 20.0 and m.scene.speed_m_s == 8.0
     assert [u.id for u in m.fleet] == ["uav1", "uav2", "uav3", "uav4"]
     assert m.starts()["uav4"] == (0.0, -45.0)
     assert m.agent.min_fleet == 4 and m.agent.on_shutdown == "continue"
@@ -80,7 +81,7 @@ def test_json_schema_rejects_unknown_keys_and_is_written(tmp_path: Path) -> None
 
 def test_all_errors_at_once_with_lines() -> None:
     text = PAPER4.read_text(encoding="utf-8")
-    text = text.replace("radius_m: 200.0", "radius_m: -5").replace("speed_m_s: 10.0", "speed: 3")
+    text = text.replace("radius_m: 200.0", "radius_m: -5").replace("speed_m_s: 8.0", "speed: 3")
     with pytest.raises(MissionError) as exc:
         parse_mission(text, "m.yaml")
     errors = exc.value.errors
@@ -229,3 +230,22 @@ def test_shipped_json_schema_is_current() -> None:
     shipped = json.loads((ROOT / "mission_configs" / "mission.schema.json").read_text("utf-8"))
     assert shipped == json_schema(), "regenerate: swarmplan schema --out " \
                                      "mission_configs/mission.schema.json"
+
+
+def test_a_cruise_speed_without_headroom_is_warned_with_the_field_and_the_fix(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """SIH holds 9.62 m/s at its tilt limit: a 10 m/s plan leaves a late vehicle nothing to
+    catch up with, 8.6 m/s (0.9 of it) does. Warned, not refused: the mission still flies."""
+    fast = tmp_path / "fast.yaml"
+    fast.write_text(PAPER4.read_text(encoding="utf-8").replace("speed_m_s: 8.0", "speed_m_s: 10.0"),
+                    encoding="utf-8")
+    assert main(["validate", str(fast)]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0] == "ok"
+    assert out[2].startswith("warning: cruise.speed_m_s: 10 m/s leaves no headroom")
+    assert "9.62 m/s" in out[2] and "plan at 8.6 m/s or less" in out[2]
+    edge = tmp_path / "edge.yaml"
+    edge.write_text(fast.read_text(encoding="utf-8").replace("speed_m_s: 10.0", "speed_m_s: 8.6"),
+                    encoding="utf-8")
+    assert main(["validate", str(edge)]) == 0
+    assert len(capsys.readouterr().out.splitlines()) == 2

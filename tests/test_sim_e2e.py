@@ -20,8 +20,6 @@ from tests.flights import RERUN_UNLESS_UNSAFE, Flight, FlightResult
 
 ROOT = Path(__file__).resolve().parent.parent
 MISSION = ROOT / "mission_configs" / "paper-4uav.yaml"
-TIMING = ROOT / "tests" / "data" / "timing-4uav.yaml"
-"""paper-4uav planned at 8 m/s: headroom below SIH's 9.6 m/s for a late vehicle to catch up."""
 MAX_DEVIATION_REPLANS = 2
 """Per UAV, in a flight whose vehicles fly 15 % slower or 10 % faster than told (issue 16)."""
 
@@ -47,7 +45,7 @@ FLIGHTS = {
         MISSION, ("--freeze", "uav1@5", "--thaw", "uav1@9")
     ),
     "test_a_slow_and_a_fast_vehicle_keep_their_plans_clock": Flight(
-        TIMING, ("--slow", "uav2=0.85@0", "--slow", "uav3=1.1@0"), duration_s=150.0
+        MISSION, ("--slow", "uav2=0.85@0", "--slow", "uav3=1.1@0"), duration_s=150.0
     ),
 }
 

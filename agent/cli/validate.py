@@ -1,6 +1,7 @@
 """``swarmplan validate MISSION.yaml``: check a mission, print ``ok`` or every error.
 
-Exit code 0 when the mission is sound, 2 when it is not (CONTRACTS.md).
+Exit code 0 when the mission is sound, 2 when it is not (CONTRACTS.md). A sound mission that
+flies too close to the vehicle's top speed is warned (:mod:`agent.mission.headroom`).
 """
 
 from __future__ import annotations
@@ -9,6 +10,7 @@ import argparse
 import sys
 
 from agent.mission.config import Mission, MissionError, load_mission
+from agent.mission.headroom import headroom_warning
 
 __all__ = ["add_arguments", "run", "summary"]
 
@@ -49,4 +51,7 @@ def run(args: argparse.Namespace) -> int:
         return EXIT_BAD_INPUT
     print("ok")
     print(summary(mission))
+    warning = headroom_warning(mission)
+    if warning is not None:
+        print(f"warning: {warning}")
     return EXIT_OK

@@ -55,6 +55,7 @@ from agent.autopilot.safety_gate import check_mission
 from agent.autopilot.vehicle import Vehicle
 from agent.errors import VehicleError
 from agent.mission.config import Mission
+from agent.mission.headroom import headroom_warning
 from agent.protocol.departure import is_departure_epoch
 from agent.protocol.epoch import Adopt, EpochParams, PlanningRound, Replan
 from agent.protocol.monitor import Conflict, Reach
@@ -507,6 +508,9 @@ class Agent:
         (``planners.timing``). A vehicle that refuses keeps its default; the flight is then
         slower on its first leg, and the deviation rule catches what that costs.
         """
+        warning = headroom_warning(self.mission)
+        if warning is not None:
+            log.warning("%s: %s", self.me, warning)
         try:
             await vehicle.set_param("MPC_XY_CRUISE", self.mission.scene.speed_m_s)
         except VehicleError as e:
