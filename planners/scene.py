@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
@@ -191,9 +192,6 @@ class Trajectory:
     timing: Timing | None = field(default=None, repr=False)
     """The autopilot's predicted flight of it; None: constant ``speed_m_s``."""
 
-    _slack_m: float = field(init=False, repr=False, compare=False)
-    """How far the timed track strays from the waypoint polyline [m] (0 without a timing):
-    spatial screens may use the few waypoints instead of the track, widened by this."""
     _along_m: NDArray[np.float64] = field(init=False, repr=False, compare=False)
     """Distance along the path at each waypoint [m], computed once: checks ask for the times
     of the same trajectory many thousand times in a round."""
@@ -210,22 +208,23 @@ class Trajectory:
         object.__setattr__(self, "_along_m", along)
         if self.timing is not None and len(self.timing.waypoint_s) != len(self.waypoints):
             raise ValueError("timing.waypoint_s needs one time per waypoint")
-        slack = 0.0
-        if self.timing is not None and len(self.waypoints) >= 2:
-            pts, wp = self.timing.track[:, :2], self.waypoints[:, :2]
-            a, ab = wp[:-1], wp[1:] - wp[:-1]
-            f = np.clip(np.einsum("mkd,kd->mk", pts[:, None] - a, ab)
-                        / np.maximum(np.einsum("kd,kd->k", ab, ab), 1e-12), 0.0, 1.0)
-            gap = np.hypot(*(pts[:, None] - (a + f[..., None] * ab)).transpose(2, 0, 1))
-            # the vertices' farthest, plus a metre: the track is the predicted flight sampled
-            # within its tolerance (planners.timing.TRACK_TOLERANCE_M), corners cut inside
-            slack = float(gap.min(axis=1).max()) + 1.0
-        object.__setattr__(self, "_slack_m", slack)
 
-    @property
+    @cached_property
     def slack_m(self) -> float:
-        """How far the timed track may stray from the waypoint polyline [m]."""
-        return self._slack_m
+        """How far the timed track strays from the waypoint polyline [m] (0 without a timing):
+        spatial screens may use the few waypoints instead of the track, widened by this.
+        Computed when first asked (only the waits' screens ask; trajectories are made by the
+        thousand in a round)."""
+        if self.timing is None or len(self.waypoints) < 2:
+            return 0.0
+        pts, wp = self.timing.track[:, :2], self.waypoints[:, :2]
+        a, ab = wp[:-1], wp[1:] - wp[:-1]
+        f = np.clip(np.einsum("mkd,kd->mk", pts[:, None] - a, ab)
+                    / np.maximum(np.einsum("kd,kd->k", ab, ab), 1e-12), 0.0, 1.0)
+        gap = np.hypot(*(pts[:, None] - (a + f[..., None] * ab)).transpose(2, 0, 1))
+        # the vertices' farthest, plus a metre: the track is the predicted flight sampled
+        # within its tolerance (planners.timing.TRACK_TOLERANCE_M), corners cut inside
+        return float(gap.min(axis=1).max()) + 1.0
 
     @property
     def length_m(self) -> float:

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -65,6 +65,76 @@ def split_at_rest(others: Sequence[Trajectory], clearance_m: float,
     return out, np.array(need)
 
 
+@dataclass(frozen=True)
+class _Screen:
+    """The (instant, peer) samples near the own path, for any delay up to the screen's
+    maximum: built once per search, each chunk of delays is then only array arithmetic."""
+
+    grid_len: int
+    own: NDArray[np.float32]
+    """(G, 3) own positions on the grid, unshifted."""
+    gi: NDArray[np.intp]
+    """Grid index of each near sample."""
+    t_s: FloatArray
+    """Its time."""
+    at: NDArray[np.float32]
+    """(s, 3) the peer's position there."""
+    need: NDArray[np.float32]
+    """(s,) the clearance the peer needs while both fly."""
+    still: float
+    arrive_s: float
+    step_s: float
+
+
+def _screen(traj: Trajectory, others: Sequence[Trajectory], clearance_m: float,
+            max_delay_s: float, step_s: float,
+            still_clearance_m: float | None) -> _Screen | None:
+    """The samples that a departure delay up to ``max_delay_s`` can bring within reach; None
+    when no peer is near the own path at any instant (every delay is clear)."""
+    peers, need = split_at_rest([o for o in others if o.uav_id != traj.uav_id], clearance_m,
+                                still_clearance_m)
+    if not peers:
+        return None
+    still = clearance_m if still_clearance_m is None else still_clearance_m
+    end = max(traj.arrive_s + max_delay_s,
+              max(min(o.arrive_s, o.until_s) for o in peers)) + step_s
+    grid = np.arange(traj.depart_s, end + step_s, step_s)
+    # Only where a peer is near the own path at all can a delay matter: a sparse set of
+    # (instant, peer) pairs, each then tried against every delay.
+    alive = np.stack([grid <= o.until_s for o in peers], axis=1)  # (G, m)
+    gi, mi = np.nonzero(alive & _near_path(traj, peers, need, grid, step_s))
+    if len(gi) == 0:
+        return None
+    at = np.empty((len(gi), 3))
+    for j in np.unique(mi):  # each peer sampled only at its own near instants
+        sel = mi == j
+        at[sel] = sample_positions(peers[j], grid[gi[sel]])
+    path = traj.waypoints  # widened by how far the own track strays from it
+    close = point_segment_distance(at[:, None, :], path[None, :-1], path[None, 1:]).min(axis=1)
+    keep = close < need[mi] + step_s * traj.speed_m_s + traj.slack_m
+    if not keep.any():
+        return None
+    gi, mi = gi[keep], mi[keep]
+    # float32: the sampled screen only has to be right to well under a metre
+    return _Screen(len(grid), sample_positions(traj, grid).astype(np.float32), gi, grid[gi],
+                   at[keep].astype(np.float32), need[mi].astype(np.float32), still,
+                   traj.arrive_s, step_s)
+
+
+def _clear_on(screen: _Screen, delays: FloatArray) -> NDArray[np.bool_]:
+    """Per delay, whether every screened sample keeps its clearance."""
+    shift = np.rint(delays / screen.step_s).astype(int)
+    raw = screen.gi[None, :] - shift[:, None]  # (W, s)
+    moved = screen.own[np.clip(raw, 0, screen.grid_len - 1)]  # (W, s, 3): hovering first
+    # while the own UAV hovers at its start or is parked at its slot it has no tracking error
+    at_rest = (raw <= 0) | (screen.t_s[None, :] - delays[:, None] >= screen.arrive_s)
+    needs = np.where(at_rest, np.float32(screen.still), screen.need[None, :])
+    moved -= screen.at[None]
+    d2 = np.einsum("wsk,wsk->ws", moved, moved)
+    clear: NDArray[np.bool_] = np.all(d2 >= needs * needs, axis=1)
+    return clear
+
+
 def clear_delays(traj: Trajectory, others: Sequence[Trajectory], clearance_m: float,
                  max_delay_s: float, step_s: float = 0.5,
                  start_s: float = 0.0,
@@ -74,37 +144,10 @@ def clear_delays(traj: Trajectory, others: Sequence[Trajectory], clearance_m: fl
     instant (``clearance_m`` while both fly, ``still_clearance_m`` while either stands
     still: see :func:`split_at_rest`)."""
     delays = np.arange(start_s, max_delay_s + 1e-9, step_s)
-    peers, need = split_at_rest([o for o in others if o.uav_id != traj.uav_id], clearance_m,
-                                still_clearance_m)
-    if not peers:
+    screen = _screen(traj, others, clearance_m, max_delay_s, step_s, still_clearance_m)
+    if screen is None:
         return delays, np.ones(len(delays), dtype=bool)
-    still = clearance_m if still_clearance_m is None else still_clearance_m
-    end = max(traj.arrive_s + max_delay_s,
-              max(min(o.arrive_s, o.until_s) for o in peers)) + step_s
-    grid = np.arange(traj.depart_s, end + step_s, step_s)
-    own = sample_positions(traj, grid)  # (G, 3), unshifted
-    theirs = np.stack([sample_positions(o, grid) for o in peers], axis=1)  # (G, m, 3)
-    alive = np.stack([grid <= o.until_s for o in peers], axis=1)  # (G, m)
-    # Only where a peer is near the own path at all can a delay matter: a sparse set of
-    # (instant, peer) pairs, each then tried against every delay.
-    gi, mi = np.nonzero(alive & _near_path(traj, peers, need, grid, step_s))
-    path = traj.waypoints  # widened by how far the own track strays from it
-    at = theirs[gi, mi]  # (s, 3), then only the samples themselves near the own path
-    close = point_segment_distance(at[:, None, :], path[None, :-1], path[None, 1:]).min(axis=1)
-    keep = close < need[mi] + step_s * traj.speed_m_s + traj.slack_m
-    gi, mi, at = gi[keep], mi[keep], at[keep]
-    if len(gi) == 0:
-        return delays, np.ones(len(delays), dtype=bool)
-    shift = np.rint(delays / step_s).astype(int)
-    raw = gi[None, :] - shift[:, None]  # (W, s)
-    # float32 and squared: the sampled screen only has to be right to well under a metre
-    moved = own.astype(np.float32)[np.clip(raw, 0, len(grid) - 1)]  # (W, s, 3): hovering first
-    # while the own UAV hovers at its start or is parked at its slot it has no tracking error
-    at_rest = (raw <= 0) | (grid[gi][None, :] - delays[:, None] >= traj.arrive_s)
-    needs = np.where(at_rest, still, need[mi][None, :]).astype(np.float32)
-    moved -= at.astype(np.float32)[None]
-    d2 = np.einsum("wsk,wsk->ws", moved, moved)
-    return delays, np.all(d2 >= needs * needs, axis=1)
+    return delays, _clear_on(screen, delays)
 
 
 def near_in_space(traj: Trajectory, others: Sequence[Trajectory],
@@ -189,11 +232,13 @@ def first_clear_delay(traj: Trajectory, others: Sequence[Trajectory], clearance_
 
     if exact_ok(0.0):
         return 0.0
+    screen = _screen(traj, near, clearance_m, max_delay_s, step_s, still_clearance_m)
     first, count = step_s, 16  # short waits are the common case: small chunks first, growing
     while first <= max_delay_s + 1e-9:
         last = min(max_delay_s, first + (count - 1) * step_s)
-        delays, clear = clear_delays(traj, near, clearance_m, last, step_s, start_s=first,
-                                     still_clearance_m=still_clearance_m)
+        delays = np.arange(first, last + 1e-9, step_s)
+        clear = (np.ones(len(delays), dtype=bool) if screen is None
+                 else _clear_on(screen, delays))
         for k in np.nonzero(clear)[0]:
             if exact_ok(float(delays[k])):
                 return float(delays[k])

@@ -267,8 +267,9 @@ def test_a_hovering_uav_waits_for_a_gap_rather_than_take_the_lane_within_the_mar
     takes the lane 20.1 m behind uav1 (flown 20.15 m, d_s 20 m) because that arrives 18 s
     sooner; the waiting plan keeps more of the separation margin and is taken."""
     mission = load_mission(Path(__file__).parent.parent / "mission_configs" / "swarm-20.yaml")
-    # the recording's commits flew the constant-speed clock: so does this plan
-    scene, params = dataclasses.replace(mission.scene, flight=None), mission.planner
+    # the recording's commits flew the constant-speed clock at 10 m/s: so does this plan
+    scene = dataclasses.replace(mission.scene, flight=None, speed_m_s=10.0)
+    params = mission.planner
     data = json.loads((Path(__file__).parent / "data" / "swarm20-departure.json").read_text())
     higher = [Trajectory(c["uav"], np.array(c["waypoints_enu"]), c["speed_m_s"], c["depart_s"])
               for c in data["higher"]]
