@@ -30,6 +30,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planners.cornering import turn_excess_m
+from planners.flight_batch import waypoint_times
+from planners.flight_model import FlightModel
 from planners.geometry import (
     FloatArray,
     TimedPolylines,
@@ -74,6 +76,12 @@ class CostModel:
     """Closed-form separation (True) or the sampled time grid (False)."""
     sample_dt_s: float = 2.0
     """Time step of the sampled separation [s]."""
+    flight: FlightModel | None = None
+    """The autopilot's flight model: candidates reach their points when PX4 would
+    (``planners.flight_batch.waypoint_times``), the clock the exact check judges them on;
+    None: constant ``speed_m_s``."""
+    accept_radius_m: float = 2.0
+    """Every item's acceptance radius, for the flight model [m]."""
     fence_planes: FloatArray | None = field(default=None, init=False, repr=False)
     """(v, 3) outward edge lines ``a x + b y - c`` of a convex fence, else None (derived)."""
     grid_s: FloatArray = field(default_factory=lambda: np.zeros(0), init=False, repr=False)
@@ -154,10 +162,7 @@ class CostModel:
             dmin = np.minimum(self._sampled_distance(p, seg), self._hold_distance(a, d, dd, seg))
             out[:, 3] = np.maximum(self.separation_m - dmin, 0.0).sum(axis=1)
         elif self.peers.count:
-            times = np.empty((n, p.shape[1]))
-            times[:, 0] = self.depart_s
-            np.cumsum(seg / self.speed_m_s, axis=1, out=times[:, 1:])
-            times[:, 1:] += self.depart_s
+            times = self._times(p, seg)
             p3 = np.empty((n, p.shape[1], 3))
             p3[..., :2] = p
             p3[..., 2] = self.altitude_m
@@ -167,6 +172,18 @@ class CostModel:
             out[:, 4] = turn_excess_m(p, self.start_velocity, self.speed_m_s,
                                       self.corner_accel_m_s2)
         return seg.sum(axis=1), out
+
+    def _times(self, p: FloatArray, seg: FloatArray) -> FloatArray:
+        """``(n, k)`` when each candidate reaches each of its points [s]."""
+        if self.flight is not None:
+            return self.depart_s + waypoint_times(p, self.speed_m_s, self.accept_radius_m,
+                                                  start_velocity=self.start_velocity,
+                                                  model=self.flight)
+        times = np.empty((p.shape[0], p.shape[1]))
+        times[:, 0] = self.depart_s
+        np.cumsum(seg / self.speed_m_s, axis=1, out=times[:, 1:])
+        times[:, 1:] += self.depart_s
+        return times
 
     def _hold_distance(
         self, a: FloatArray, d: FloatArray, dd: FloatArray, seg: FloatArray

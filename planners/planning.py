@@ -138,6 +138,8 @@ def build_cost(
         weight=params.penalty_weight,
         corner_accel_m_s2=params.corner_accel_m_s2,
         start_velocity=_start_velocity(task),
+        flight=scene.flight,
+        accept_radius_m=scene.accept_radius_m,
     )
 
 

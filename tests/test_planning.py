@@ -284,3 +284,28 @@ def test_a_hovering_uav_waits_for_a_gap_rather_than_take_the_lane_within_the_mar
     kept = kept_separation_m(waited.trajectory, higher, scene, params)
     assert kept >= kept_separation_m(hurried.trajectory, higher, scene, params) + 2.0
     assert not check_trajectory(scene, waited.trajectory, channel, higher)
+
+
+def test_the_swarm_search_times_its_candidates_as_px4_flies_them() -> None:
+    """A peer crosses the own path's middle waypoint when PX4 gets there (41.6 s from a
+    hover at 8 m/s, not the constant-speed 37.5 s): the swarm search's cost sees the
+    collision course only on PX4's clock, the one the exact check judges the plan on."""
+    from planners.flight_batch import waypoint_times
+    from planners.planning import build_cost
+
+    mission = load_mission(Path(__file__).parent.parent / "mission_configs" / "paper-4uav.yaml")
+    scene = dataclasses.replace(mission.scene, threats=(), channels=())
+    own = np.array([[0.0, 0.0], [300.0, 0.0], [600.0, 0.0]])
+    reach_s = waypoint_times(own, scene.speed_m_s, scene.accept_radius_m, model=scene.flight)
+    assert reach_s[1] > 300.0 / scene.speed_m_s + 3.0
+    peer = Trajectory("uav9", np.array([[300.0, -200.0, 30.0], [300.0, 200.0, 30.0]]),
+                      speed_m_s=8.0, depart_s=float(reach_s[1]) - 25.0)
+    task = UavTask("uav1", (0.0, 0.0), (600.0, 0.0), depart_s=0.0)
+    shortfall = {}
+    for name, sc in (("constant", dataclasses.replace(scene, flight=None)), ("px4", scene)):
+        cost = build_cost(sc, task, None, [peer], mission.planner)
+        _, violations = cost.evaluate(own[1:2].reshape(1, 2))
+        shortfall[name] = float(violations[0, 3])
+    need = scene.safe_distance_m + mission.planner.separation_margin_m
+    assert shortfall["px4"] == pytest.approx(need, abs=0.5)  # straight through the peer
+    assert shortfall["constant"] < 0.3 * need
