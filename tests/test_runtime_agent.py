@@ -64,6 +64,8 @@ async def test_an_adopted_epoch_is_allocated_published_and_planned() -> None:
         adopt = next(a for a in machine.notify_announce(ann, clock.now_s())
                      if isinstance(a, Adopt))
         agent.on_adopt(adopt)
+        assert agent._decide_task is not None
+        await agent._decide_task  # the allocation is decided off the event loop
         assert agent.decision is not None and agent.digest == agent.decision.digest
         assert machine.own_digest == agent.digest
         async with asyncio.timeout(20.0):

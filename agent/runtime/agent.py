@@ -136,6 +136,7 @@ class Agent:
         self._hover_replans_s: dict[str, float] = {}
         """When a lower UAV hovering off its plan last made this one replan [protocol s]."""
         self._plan_task: asyncio.Task[None] | None = None
+        self._decide_task: asyncio.Task[None] | None = None
         self._link: SwarmLink | None = None
         self._clocks: PlanClocks | None = None
         self._started_s = options.clock.now_s() / options.clock.speedup
@@ -217,8 +218,9 @@ class Agent:
                 finally:
                     notifier.stopping(f"{self.me}: stopping")
                     self.status = Status.STOPPING
-                    if self._plan_task is not None:
-                        self._plan_task.cancel()
+                    for task in (self._decide_task, self._plan_task):
+                        if task is not None:
+                            task.cancel()
                     with contextlib.suppress(Exception):
                         await asyncio.wait_for(vehicle.close(), 5.0)
         finally:
@@ -251,10 +253,30 @@ class Agent:
     # ------------------------------------------------------------------ what the link says
 
     def on_adopt(self, adopt: Adopt) -> None:
+        """A new epoch: the old epoch's planning stops now; the allocation is decided off the
+        event loop (:meth:`_decide`).
+
+        Every member decides at the same instant, and ``decide`` (MCTS and the target slots,
+        70 ms of CPU at 20 UAVs) run in the loop stalled it: 20 agents and their vehicles
+        on two cores held every loop about 1 s at each epoch (swarm-20 at x1 failed the sim's
+        loop-lag limit at its first epoch). In a worker thread the loop keeps its timers
+        (States, leases, the conflict monitor) while the allocation is computed.
+        """
+        if self._plan_task is not None:
+            self._plan_task.cancel()
+        if self._decide_task is not None:
+            self._decide_task.cancel()  # a newer epoch overtook it: its decision is moot
+        self.replan.clear()
+        self.planner.adopt()
+        self.hold.adopt(is_departure_epoch(adopt.announce))
+        self._decide_task = asyncio.get_running_loop().create_task(
+            self._decide(adopt), name=f"decide-e{adopt.announce.epoch}")
+
+    async def _decide(self, adopt: Adopt) -> None:
+        """The epoch's allocation, digest and targets; then this UAV's planning round."""
         ann = adopt.announce
-        decision = decide(self.mission, ann)
+        decision = await asyncio.to_thread(decide, self.mission, ann)
         self.decision = decision
-        self.hold.adopt(is_departure_epoch(ann))
         self.digest = decision.digest
         self.events.emit("epoch", epoch=ann.epoch, members=list(ann.members),
                          announcer=ann.announcer)
@@ -262,10 +284,6 @@ class Agent:
                          channel=decision.allocation[self.me],
                          allocation=decision.allocation, objective=decision.objective)
         self.link.publish_digest(ann.epoch, decision.digest, decision.allocation)
-        if self._plan_task is not None:
-            self._plan_task.cancel()
-        self.replan.clear()
-        self.planner.adopt()
         self._plan_task = asyncio.get_running_loop().create_task(
             self._plan_round(adopt.round, decision), name=f"plan-e{ann.epoch}")
 
