@@ -89,3 +89,31 @@ async def test_a_lower_uav_hovering_off_its_plan_is_an_obstacle_where_it_hovers(
         np.testing.assert_allclose(held.position_at(1e6)[:2], [20.0, 50.0])
         w.peer_state("uav3", (195.0, 50.0, 30.0), velocity=(10.0, 0.0, 0.0))
         assert traffic.hovering_off_plan(["uav3"]) == []  # moving on its plan: it flies
+
+
+async def test_a_peer_lost_while_it_hovered_stays_an_obstacle_where_it_hovered() -> None:
+    """An agent killed in its departure hold leaves its vehicle hovering at its start; its
+    commit (the ghost) leaves on schedule. Both are obstacles; a peer lost in flight is only
+    its commit (20 UAVs at x1: uav8 flew past the hovering uav7 at 11.6 m, d_s 20 m)."""
+    from agent.swarm.membership import MembershipEvent
+
+    async with world("uav2") as w:
+        w.adopt(("uav2", "uav7", "uav9"))
+        w.commit(_commit("uav7", 1, priority=1, depart_s=30.0))
+        w.commit(_commit("uav9", 1, priority=2, waypoints=((0, 200, 30), (900, 200, 30))))
+        w.peer_state("uav7", (0.0, 50.0, 30.0), status=Status.HOLDING)
+        w.peer_state("uav9", (300.0, 200.0, 30.0), velocity=(10.0, 0.0, 0.0))
+        for uav in ("uav7", "uav9"):
+            w.link._on_membership(MembershipEvent("loss", uav, w.proto_now()))
+        w.adopt(("uav2",), epoch=2)
+        rnd = w.link.machine.round
+        assert rnd is not None
+        lasting = _traffic(w).lasting(rnd)
+        assert sorted(t.uav_id for t in lasting) == ["uav7", "uav7", "uav9"]
+        (held,) = [t for t in lasting if t.uav_id == "uav7" and t.length_m == 0.0]
+        for t_s in (0.0, 60.0, 1e6):  # long after its commit left, it is still at its start
+            np.testing.assert_allclose(held.position_at(t_s), [0.0, 50.0, 30.0])
+        w.adopt(("uav2", "uav7"), epoch=3)  # back as a member: its commits count again
+        rnd = w.link.machine.round
+        assert rnd is not None
+        assert all(t.length_m > 0.0 for t in _traffic(w).lasting(rnd))

@@ -118,8 +118,16 @@ class Traffic:
         live UAV in another epoch (a partial mesh after a freeze: it does not plan around
         this epoch's members, so they keep clear of it for all time)."""
         current = {c.uav: c for c in rnd.constraints()}
-        return [commit_trajectory(c, self.commit_shift(c))
-                for c in lasting_commits(rnd.members, self.me, current, self.link.last_commit)]
+        out = [commit_trajectory(c, self.commit_shift(c))
+               for c in lasting_commits(rnd.members, self.me, current, self.link.last_commit)]
+        return out + self.lost_hovering(rnd.members)
+
+    def lost_hovering(self, members: Sequence[str]) -> list[Trajectory]:
+        """Lost peers that hovered when last seen, held there for all time (the link's
+        ``lost_hovering``): their vehicles wait for an agent that is gone."""
+        return [Trajectory(uav, np.array([p, p], dtype=np.float64), speed_m_s=1.0)
+                for uav, p in self.link.lost_hovering.items()
+                if uav not in members and uav != self.me]
 
     def obstacles(self, rnd: PlanningRound, from_s: float) -> list[Trajectory]:
         """Higher-priority commits of this epoch (or their latest older one) and the ghosts,
