@@ -295,6 +295,7 @@ def test_the_swarm_search_times_its_candidates_as_px4_flies_them() -> None:
 
     mission = load_mission(Path(__file__).parent.parent / "mission_configs" / "paper-4uav.yaml")
     scene = dataclasses.replace(mission.scene, threats=(), channels=())
+    assert scene.flight is not None
     own = np.array([[0.0, 0.0], [300.0, 0.0], [600.0, 0.0]])
     reach_s = waypoint_times(own, scene.speed_m_s, scene.accept_radius_m, model=scene.flight)
     assert reach_s[1] > 300.0 / scene.speed_m_s + 3.0
