@@ -117,3 +117,24 @@ async def test_a_peer_lost_while_it_hovered_stays_an_obstacle_where_it_hovered()
         rnd = w.link.machine.round
         assert rnd is not None
         assert all(t.length_m > 0.0 for t in _traffic(w).lasting(rnd))
+
+
+async def test_a_ghost_flies_on_from_where_its_vehicle_was_last_seen() -> None:
+    """A peer lost in flight 30 m behind its commit's schedule (released late) flies on from
+    there: its ghost is placed where the last State put it, not on the commit's clock."""
+    from agent.swarm.membership import MembershipEvent
+
+    async with world("uav2") as w:
+        w.adopt(("uav2", "uav3"))
+        w.clock.now[0] += 20.0  # 20 s into the plan: the commit puts uav3 at e = 200 m
+        w.commit(_commit("uav3", 1, priority=1))
+        w.peer_state("uav3", (170.0, 50.0, 30.0), velocity=(10.0, 0.0, 0.0))
+        w.link._on_membership(MembershipEvent("loss", "uav3", w.proto_now()))
+        w.adopt(("uav2",), epoch=2)
+        rnd = w.link.machine.round
+        assert rnd is not None
+        traffic = _traffic(w)
+        (ghost,) = traffic.lasting(rnd)
+        now = w.clocks.plan_now()
+        np.testing.assert_allclose(ghost.position_at(now)[:2], [170.0, 50.0], atol=0.5)
+        np.testing.assert_allclose(ghost.position_at(now + 10.0)[:2], [270.0, 50.0], atol=0.5)

@@ -45,7 +45,7 @@ from agent.protocol.epoch import (
     Replan,
     Republish,
 )
-from agent.protocol.horizon import HOVER_SPEED_M_S, CommitLog
+from agent.protocol.horizon import CommitLog
 from agent.runtime.events import EventLog
 from agent.runtime.listener import LinkListener, QueueListener
 from agent.runtime.peers import AIRBORNE_UP_M, OwnReport, Peer, dead_reckoning
@@ -154,10 +154,9 @@ class SwarmLink:
         """Latest commit per UAV (the own included), any epoch."""
         self.ghosts: dict[str, PlanCommit] = {}
         """Lost members' last commits: obstacles until they are members again."""
-        self.lost_hovering: dict[str, tuple[float, float, float]] = {}
-        """Where lost peers hovered when their last State was sent (ENU [m]): a vehicle that
-        waits for its agent (the departure hold, a conflict hold) waits there for good once
-        the agent is gone, whatever its commit says (:meth:`_on_membership`)."""
+        self.lost_peers: dict[str, Peer] = {}
+        """Lost peers' last States: where their vehicles were on their commits when last
+        heard of (``agent.runtime.traffic.Traffic.ghosts``), until they are members again."""
         self.commit_log = CommitLog()
         """Recent commits per peer and epoch: what lower-priority members may be flying."""
         self.joined_s: dict[str, float] = {}
@@ -290,15 +289,8 @@ class SwarmLink:
             self.joined_s[event.uav] = self.clock()
         if event.kind == "loss" and event.uav in self.last_commit:
             self.ghosts[event.uav] = self.last_commit[event.uav]
-        if event.kind == "loss":
-            # A vehicle held by its agent stays where it is when the agent dies: uav7, killed
-            # in its departure hold, hovered at its start while its ghost (its commit) left
-            # on schedule, and uav8 flew past the hovering vehicle at 11.6 m (20 UAVs, x1, d_s
-            # 20 m). Such a ghost is both: its commit and a hover where it was last seen.
-            peer = self.peers.get(event.uav)
-            if peer is not None and peer.state.status is not Status.ARRIVED \
-                    and math.hypot(*peer.state.velocity_enu[:2]) <= HOVER_SPEED_M_S:
-                self.lost_hovering[event.uav] = peer.state.position_enu
+        if event.kind == "loss" and event.uav in self.peers:
+            self.lost_peers[event.uav] = self.peers[event.uav]
         # A join keeps the ghost: the UAV flies that plan until it is a member (see the
         # agent's adoption).
         if event.kind == "loss":
@@ -467,7 +459,7 @@ class SwarmLink:
                 self._state_busy.set()  # peers see the new digest at the full rate
                 for uav in action.announce.members:
                     self.ghosts.pop(uav, None)  # a member again: its commits count from now on
-                    self.lost_hovering.pop(uav, None)
+                    self.lost_peers.pop(uav, None)
                 log.info("%s: epoch %d by %s, members %s", self.me, action.announce.epoch,
                          action.announce.announcer, action.announce.members)
                 self.listener.on_adopt(action)

@@ -40,7 +40,7 @@ from agent.protocol.horizon import (
 from agent.protocol.round import RoundDecision, commit_trajectory
 from agent.runtime.clock import PlanClocks
 from agent.runtime.link import SwarmLink
-from agent.swarm.messages import PlanCommit
+from agent.swarm.messages import PlanCommit, Status
 from planners.safety import min_separation
 from planners.scene import Trajectory
 
@@ -118,16 +118,40 @@ class Traffic:
         live UAV in another epoch (a partial mesh after a freeze: it does not plan around
         this epoch's members, so they keep clear of it for all time)."""
         current = {c.uav: c for c in rnd.constraints()}
-        out = [commit_trajectory(c, self.commit_shift(c))
+        out = [commit_trajectory(c, self.ghost_shift(c) if c.uav not in rnd.members
+                                 else self.commit_shift(c))
                for c in lasting_commits(rnd.members, self.me, current, self.link.last_commit)]
         return out + self.lost_hovering(rnd.members)
 
+    def ghost_shift(self, c: PlanCommit) -> float:
+        """Like ``commit_shift``, but for a lost peer last seen moving, from where that last
+        State put it on its commit: its vehicle flies on from there, as late or early as it
+        was. On the commit's own schedule a ghost ran 30 m ahead of a vehicle released 3 s
+        late, and a survivor that crossed behind the ghost passed 10.9 m in front of the
+        vehicle (partition flight, d_s 20 m)."""
+        base = self.commit_shift(c)
+        # a peer back in the mesh but not a member yet has fresh States
+        peer = self.link.peers.get(c.uav) or self.link.lost_peers.get(c.uav)
+        if peer is None or math.hypot(*peer.state.velocity_enu[:2]) <= HOVER_SPEED_M_S:
+            return base
+        return base + align_shift(commit_trajectory(c, base), peer.state.position_enu,
+                                  self.clocks.plan_s(peer.received_s))
+
     def lost_hovering(self, members: Sequence[str]) -> list[Trajectory]:
-        """Lost peers that hovered when last seen, held there for all time (the link's
-        ``lost_hovering``): their vehicles wait for an agent that is gone."""
-        return [Trajectory(uav, np.array([p, p], dtype=np.float64), speed_m_s=1.0)
-                for uav, p in self.link.lost_hovering.items()
-                if uav not in members and uav != self.me]
+        """Lost peers that hovered when last seen (not arrived), held there for all time.
+
+        A vehicle held by its agent (the departure hold, a conflict hold) waits where it is
+        once the agent is gone: uav7, killed in its departure hold, hovered at its start while
+        its ghost (its commit) left on schedule, and uav8 flew past the hovering vehicle at
+        11.6 m (20 UAVs, x1, d_s 20 m). Such a ghost is both its commit and this hover."""
+        out = []
+        for uav, peer in self.link.lost_peers.items():
+            if uav in members or uav == self.me or peer.state.status is Status.ARRIVED \
+                    or math.hypot(*peer.state.velocity_enu[:2]) > HOVER_SPEED_M_S:
+                continue
+            here = np.array([peer.state.position_enu] * 2, dtype=np.float64)
+            out.append(Trajectory(uav, here, speed_m_s=1.0))
+        return out
 
     def obstacles(self, rnd: PlanningRound, from_s: float) -> list[Trajectory]:
         """Higher-priority commits of this epoch (or their latest older one) and the ghosts,
