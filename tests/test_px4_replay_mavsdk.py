@@ -121,7 +121,9 @@ async def _fly(sc: Scenario, tmp: Path) -> tuple[Scenario, np.ndarray, np.ndarra
         config = Configuration.create_with_component_type(ComponentType.COMPANION_COMPUTER)
         async with Mavsdk(config) as sdk:
             await sdk.add_any_connection(f"udpin://127.0.0.1:{port}")
-            system = await sdk.first_autopilot(timeout_s=20)
+            # twelve vehicles and MAVSDK servers start at once: on 2 cores that can take
+            # longer than 20 s (CI: one found no autopilot in 20 s)
+            system = await sdk.first_autopilot(timeout_s=60)
             assert system is not None
             telemetry, mission, action = (TelemetryAsync(system), MissionAsync(system),
                                           ActionAsync(system))
