@@ -335,6 +335,25 @@ async def test_a_mission_uploaded_as_the_last_one_ends_is_flown(vehicle: Vehicle
     assert flying.in_air
 
 
+async def test_a_mission_uploaded_right_after_our_hold_is_flown(vehicle: Vehicle) -> None:
+    """A conflict hold's replan is uploaded milliseconds after the hold, while the 1 Hz
+    heartbeat still reads MISSION: the new mission must still be started (a vehicle once
+    hovered 12.9 m short of its target for good)."""
+    east = _mission([(0.0, -150.0, 20.0), (300.0, -150.0, 20.0)])
+    await vehicle.upload(east)
+    await vehicle.arm_and_start()
+    await vehicle.wait_for(lambda s: s.mission_current >= 1 and s.position is not None
+                           and _distance_m(s, east.items[0]) > 25.0, timeout_s=40.0,
+                           what="on its way east")
+    await vehicle.hold(timeout_s=2.0)
+    north = _mission(NORTH)
+    await vehicle.replace_mission_in_flight(north, verify_s=0.5)
+    flying = await vehicle.wait_for(
+        lambda s: s.flight_mode == "MISSION" and _distance_m(s, north.items[0]) < 3.0,
+        timeout_s=60.0, what="the new mission's item 0 reached")
+    assert flying.in_air
+
+
 async def test_a_speed_command_slows_the_mission_and_a_parameter_is_set(vehicle: Vehicle) -> None:
     await vehicle.set_param("MPC_XY_CRUISE", 8.0)
     long_leg = _mission([(0.0, -150.0, 20.0), (600.0, -150.0, 20.0)], speed_m_s=10.0)

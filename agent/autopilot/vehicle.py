@@ -241,6 +241,9 @@ class Vehicle:
         self._changed = asyncio.Event()
         self._uploads = 0
         self._reset_expect: tuple[int, int, int, asyncio.Event] | None = None
+        self._held = False
+        """A hold was commanded and no mission started since: the vehicle is (or is about to
+        be) in HOLD whatever the 1 Hz heartbeat's mode still says."""
         """(new item count, current and total before the upload, set once the switch is seen)."""
         self._closed = False
 
@@ -707,6 +710,7 @@ class Vehicle:
         if not self._state.armed:
             await self._command("arm", lambda: self._action.arm(), deadline_s)
         await self._command("start mission", lambda: self._mission.start_mission(), deadline_s)
+        self._held = False
         log.info("%s: armed and mission started", self.uav_id)
 
     async def replace_mission_in_flight(
@@ -726,7 +730,10 @@ class Vehicle:
           switch went unseen was forced back to an item 0 already behind the vehicle, which
           turned round in front of its follower (seen in a swarm run); PX4 flies a new upload
           from item 0 by itself, and every upload is made distinct.
-        - HOLD in the air (mission finished, or paused): starts the new mission. A mission that
+        - HOLD in the air (mission finished, paused, or a :meth:`hold` of ours): starts the new
+          mission; after our own hold even while the heartbeat's mode still reads MISSION (a
+          conflict hold's replan uploaded 6 ms after the hold was never started: the vehicle
+          hovered 12.9 m short of its target for good). A mission that
           had just finished counts as HOLD while the mode still reads MISSION: PX4 hovers in
           HOLD at its end, and the mode comes with the 1 Hz heartbeat while the progress is
           fresher (an upload 0.4 s after the take-off mission ended was never flown: the
@@ -749,10 +756,11 @@ class Vehicle:
                         s.flight_mode,
                     )
                 return report
-            if s.flight_mode == "HOLD" or before.mission_complete:
+            if s.flight_mode == "HOLD" or before.mission_complete or self._held:
                 await self._command(
                     "start mission", lambda: self._mission.start_mission(), self.command_timeout_s
                 )
+                self._held = False
                 return report
             try:
                 async with asyncio.timeout(verify_s):
@@ -784,6 +792,7 @@ class Vehicle:
         """Stop and hover where it is (PX4 AUTO/LOITER); start resumes towards the same item."""
         deadline_s = self.command_timeout_s if timeout_s is None else timeout_s
         await self._command("hold", lambda: self._action.hold(), deadline_s)
+        self._held = True
 
     async def set_speed(self, speed_m_s: float, *, timeout_s: float | None = None) -> None:
         """Fly the current mission (and what follows) at ``speed_m_s`` from now (DO_CHANGE_SPEED,
