@@ -26,7 +26,7 @@ from planners.geometry import (
 from planners.safety import stack_trajectories
 from planners.scene import Trajectory
 
-__all__ = ["clear_delays", "first_clear_delay", "near_in_space", "sample_positions",
+__all__ = ["first_clear_delay", "near_in_space", "sample_positions",
            "split_at_rest"]
 
 
@@ -86,16 +86,13 @@ class _Screen:
     step_s: float
 
 
-def _screen(traj: Trajectory, others: Sequence[Trajectory], clearance_m: float,
-            max_delay_s: float, step_s: float,
-            still_clearance_m: float | None) -> _Screen | None:
-    """The samples that a departure delay up to ``max_delay_s`` can bring within reach; None
-    when no peer is near the own path at any instant (every delay is clear)."""
-    peers, need = split_at_rest([o for o in others if o.uav_id != traj.uav_id], clearance_m,
-                                still_clearance_m)
+def _screen(traj: Trajectory, peers: Sequence[Trajectory], need: FloatArray, still: float,
+            max_delay_s: float, step_s: float) -> _Screen | None:
+    """The samples that a departure delay up to ``max_delay_s`` can bring within reach of
+    ``peers`` (split as :func:`split_at_rest` does, ``need`` each while both fly); None when
+    no peer is near the own path at any instant (every delay is clear)."""
     if not peers:
         return None
-    still = clearance_m if still_clearance_m is None else still_clearance_m
     end = max(traj.arrive_s + max_delay_s,
               max(min(o.arrive_s, o.until_s) for o in peers)) + step_s
     grid = np.arange(traj.depart_s, end + step_s, step_s)
@@ -133,21 +130,6 @@ def _clear_on(screen: _Screen, delays: FloatArray) -> NDArray[np.bool_]:
     d2 = np.einsum("wsk,wsk->ws", moved, moved)
     clear: NDArray[np.bool_] = np.all(d2 >= needs * needs, axis=1)
     return clear
-
-
-def clear_delays(traj: Trajectory, others: Sequence[Trajectory], clearance_m: float,
-                 max_delay_s: float, step_s: float = 0.5,
-                 start_s: float = 0.0,
-                 still_clearance_m: float | None = None) -> tuple[FloatArray, NDArray[np.bool_]]:
-    """The delays ``start_s, start_s + step, ..., max_delay_s`` [s] and, per delay, whether
-    ``traj`` leaving that much later keeps its clearance from every peer at every sampled
-    instant (``clearance_m`` while both fly, ``still_clearance_m`` while either stands
-    still: see :func:`split_at_rest`)."""
-    delays = np.arange(start_s, max_delay_s + 1e-9, step_s)
-    screen = _screen(traj, others, clearance_m, max_delay_s, step_s, still_clearance_m)
-    if screen is None:
-        return delays, np.ones(len(delays), dtype=bool)
-    return delays, _clear_on(screen, delays)
 
 
 def near_in_space(traj: Trajectory, others: Sequence[Trajectory],
@@ -232,7 +214,7 @@ def first_clear_delay(traj: Trajectory, others: Sequence[Trajectory], clearance_
 
     if exact_ok(0.0):
         return 0.0
-    screen = _screen(traj, near, clearance_m, max_delay_s, step_s, still_clearance_m)
+    screen = _screen(traj, peers, need, still, max_delay_s, step_s)
     first, count = step_s, 16  # short waits are the common case: small chunks first, growing
     while first <= max_delay_s + 1e-9:
         last = min(max_delay_s, first + (count - 1) * step_s)
