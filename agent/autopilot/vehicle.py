@@ -241,10 +241,10 @@ class Vehicle:
         self._changed = asyncio.Event()
         self._uploads = 0
         self._reset_expect: tuple[int, int, int, asyncio.Event] | None = None
+        """(new item count, current and total before the upload, set once the switch is seen)."""
         self._held = False
         """A hold was commanded and no mission started since: the vehicle is (or is about to
         be) in HOLD whatever the 1 Hz heartbeat's mode still says."""
-        """(new item count, current and total before the upload, set once the switch is seen)."""
         self._closed = False
 
     # ------------------------------------------------------------------ lifecycle

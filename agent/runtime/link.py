@@ -156,7 +156,8 @@ class SwarmLink:
         """Lost members' last commits: obstacles until they are members again."""
         self.lost_peers: dict[str, Peer] = {}
         """Lost peers' last States: where their vehicles were on their commits when last
-        heard of (``agent.runtime.traffic.Traffic.ghosts``), until they are members again."""
+        heard of (``Traffic.ghost_shift`` and ``Traffic.lost_hovering``), until they are members
+        again."""
         self.commit_log = CommitLog()
         """Recent commits per peer and epoch: what lower-priority members may be flying."""
         self.joined_s: dict[str, float] = {}

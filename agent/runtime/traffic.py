@@ -40,6 +40,7 @@ from agent.protocol.horizon import (
 from agent.protocol.round import RoundDecision, commit_trajectory
 from agent.runtime.clock import PlanClocks
 from agent.runtime.link import SwarmLink
+from agent.runtime.peers import Peer
 from agent.swarm.messages import PlanCommit, Status
 from planners.safety import min_separation
 from planners.scene import Trajectory
@@ -104,9 +105,13 @@ class Traffic:
         same path later than the commit says, and that is what it will fly until it reacts."""
         peer, cur = self.link.peers.get(c.uav), self.link.machine.current
         if peer is None or cur is None or not peer.state.vehicle_link_up \
-                or math.hypot(*peer.state.velocity_enu[:2]) <= 1.0 \
-                or self.clocks.proto_now() - peer.received_s > 1.0:
+                or not _moving(peer) or self.clocks.proto_now() - peer.received_s > 1.0:
             return self.commit_shift(c)
+        return self._seen_shift(c, peer)
+
+    def _seen_shift(self, c: PlanCommit, peer: Peer) -> float:
+        """``commit_shift`` plus the shift that puts the commit where ``peer``'s State saw the
+        UAV when it arrived."""
         base = self.commit_shift(c)
         return base + align_shift(commit_trajectory(c, base), peer.state.position_enu,
                                   self.clocks.plan_s(peer.received_s))
@@ -129,13 +134,11 @@ class Traffic:
         was. On the commit's own schedule a ghost ran 30 m ahead of a vehicle released 3 s
         late, and a survivor that crossed behind the ghost passed 10.9 m in front of the
         vehicle (partition flight, d_s 20 m)."""
-        base = self.commit_shift(c)
         # a peer back in the mesh but not a member yet has fresh States
         peer = self.link.peers.get(c.uav) or self.link.lost_peers.get(c.uav)
-        if peer is None or math.hypot(*peer.state.velocity_enu[:2]) <= HOVER_SPEED_M_S:
-            return base
-        return base + align_shift(commit_trajectory(c, base), peer.state.position_enu,
-                                  self.clocks.plan_s(peer.received_s))
+        if peer is None or not _moving(peer):
+            return self.commit_shift(c)
+        return self._seen_shift(c, peer)
 
     def lost_hovering(self, members: Sequence[str]) -> list[Trajectory]:
         """Lost peers that hovered when last seen (not arrived), held there for all time.
@@ -147,7 +150,7 @@ class Traffic:
         out = []
         for uav, peer in self.link.lost_peers.items():
             if uav in members or uav == self.me or peer.state.status is Status.ARRIVED \
-                    or math.hypot(*peer.state.velocity_enu[:2]) > HOVER_SPEED_M_S:
+                    or _moving(peer):
                 continue
             here = np.array([peer.state.position_enu] * 2, dtype=np.float64)
             out.append(Trajectory(uav, here, speed_m_s=1.0))
@@ -230,3 +233,8 @@ class Traffic:
         from_s = max(self.clocks.plan_now(), own.depart_s)
         d_m, _ = min_separation(own.clip_from(from_s), theirs.clip_from(from_s))
         return d_m < self.mission.scene.safe_distance_m
+
+
+def _moving(peer: Peer) -> bool:
+    """Whether the peer's State says it flies (faster than a hover)."""
+    return math.hypot(*peer.state.velocity_enu[:2]) > HOVER_SPEED_M_S
