@@ -39,6 +39,7 @@ __all__ = [
     "FlightModel",
     "speed_from_distance_at",
     "speed_limit_at",
+    "top_speed_m_s",
 ]
 
 
@@ -177,6 +178,12 @@ class FlightModel:
 
 DEFAULT_MODEL = FlightModel()
 """PX4 main with default parameters on the SIH quadx airframe, as recorded."""
+
+
+def top_speed_m_s(model: FlightModel | None, vehicle_max_m_s: float) -> float:
+    """The fastest a vehicle holds: its top speed, and with a model its steady limit [m/s]."""
+    return vehicle_max_m_s if model is None else min(vehicle_max_m_s,
+                                                     model.steady_speed_limit_m_s)
 
 
 # ---------------------------------------------------------------- PX4's speed rule on floats

@@ -14,23 +14,18 @@ from __future__ import annotations
 import math
 
 from agent.mission.config import Mission
+from planners.flight_model import top_speed_m_s
 
-__all__ = ["HEADROOM_FRACTION", "headroom_warning", "top_speed_m_s"]
+__all__ = ["HEADROOM_FRACTION", "headroom_warning"]
 
 HEADROOM_FRACTION = 0.9
 """A cruise speed above this share of the top speed leaves too little to catch up with [1]."""
 
 
-def top_speed_m_s(mission: Mission) -> float:
-    """The fastest the pacer can make the vehicle fly [m/s]."""
-    top = mission.agent.vehicle_max_speed_m_s
-    model = mission.scene.flight
-    return top if model is None else min(top, model.steady_speed_limit_m_s)
-
-
 def headroom_warning(mission: Mission) -> str | None:
     """What to tell the operator when the cruise speed leaves too little headroom, else None."""
-    speed, top = mission.scene.speed_m_s, top_speed_m_s(mission)
+    speed = mission.scene.speed_m_s
+    top = top_speed_m_s(mission.scene.flight, mission.agent.vehicle_max_speed_m_s)
     most = HEADROOM_FRACTION * top
     if speed <= most + 1e-9:
         return None

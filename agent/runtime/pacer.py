@@ -18,7 +18,7 @@ import math
 import time
 from dataclasses import dataclass, field
 
-from planners.flight_model import FlightModel
+from planners.flight_model import FlightModel, top_speed_m_s
 from planners.scene import Trajectory
 from planners.tracking import Pace, catch_up_speed, progress
 
@@ -44,9 +44,7 @@ class Pacer:
 
     @classmethod
     def of(cls, model: FlightModel | None, vehicle_max_m_s: float) -> Pacer:
-        top = vehicle_max_m_s if model is None else min(vehicle_max_m_s,
-                                                        model.steady_speed_limit_m_s)
-        return cls(top_m_s=top)
+        return cls(top_m_s=top_speed_m_s(model, vehicle_max_m_s))
 
     def command(self, plan: Trajectory, position: tuple[float, float], plan_now_s: float,
                 waypoints_passed: int) -> float | None:
